@@ -1,0 +1,103 @@
+"""The safety layer of the world: velocity-obstacle projection, then a braking fallback.
+
+Guarantee. For every dynamics model, with ``safety`` set to ``"min"`` or ``"sigmoid"``, no two
+entities (robot/robot, robot/obstacle, robot/wall) ever come closer than the collision margin
+``delta`` at any instant, whatever the policy outputs. The argument:
+
+1. Motion between steps is a straight segment per robot (``x(t+1) = x(t) + v dt``, see
+   ``envs/dynamics/base.py``), so every pairwise distance over a step has an exact closed form
+   (``envs/collision.py``).
+2. The projection (``planners/velocity_obstacle.py``) moves each commanded velocity out of the
+   velocity obstacles of the entities it senses. It assumes neighbours keep their current velocity,
+   which simultaneous decisions break, and the sigmoid projection is smooth, not exact; so it only
+   makes the next step unlikely to need the fallback.
+3. Fallback: the joint motion of all robots is checked exactly over the step. Every *moving* robot in
+   a pair that would come closer than the margin is stopped, and the check repeats. A stopped robot
+   stays where it is, and the state at the start of the step is collision-free (induction base: the
+   scenario validation; step: this argument), so a pair of two stopped robots, or a stopped robot and
+   a static obstacle or wall, cannot conflict. Each round therefore stops at least one more robot, and
+   after at most ``N`` rounds no conflict remains: in the worst case all robots hold still.
+4. Non-holonomic robots brake by setting their forward speed to zero; turning in place sweeps no area.
+
+Noise is added to the force before the projection, so the projected velocity is exactly the one
+integrated: nothing random happens after the check.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from envs.collision import swept_contacts
+from envs.config import WorldConfig
+from planners.velocity_obstacle import disk_and_wall_obstacles, min_projection, sigmoid_projection
+
+
+@dataclass(frozen=True)
+class SafetyResult:
+    """Velocities the world integrates, and what the safety layer did to get them."""
+
+    velocity: np.ndarray  # (B, N, 2) m/s
+    projected: np.ndarray  # (B, N) bool: the commanded velocity lay inside a velocity obstacle
+    braked: np.ndarray  # (B, N) bool: stopped by the fallback
+
+
+class SafetyLayer:
+    """Applies the configured projection (``none`` / ``sigmoid`` / ``min``) and the braking fallback."""
+
+    def __init__(self, config: WorldConfig) -> None:
+        self.config = config
+
+    def apply(self, positions: np.ndarray, current_velocities: np.ndarray, commanded: np.ndarray,
+              direction: np.ndarray | None, obstacle_centres: np.ndarray,
+              obstacle_radii: np.ndarray) -> SafetyResult:
+        """Safe velocities ``(B, N, 2)`` from commanded ones.
+
+        ``positions``/``current_velocities`` ``(B, N, 2)`` describe the state at the start of the step
+        (neighbours' current velocities are the velocity-obstacle apexes); ``direction`` ``(B, N, 2)``
+        restricts non-holonomic robots to one line.
+        """
+        c = self.config
+        b, n, _ = positions.shape
+        if c.safety == "none":
+            no = np.zeros((b, n), dtype=bool)
+            return SafetyResult(commanded, no, no)
+        vo_config = c.velocity_obstacle
+        obstacles = disk_and_wall_obstacles(positions, current_velocities, obstacle_centres, obstacle_radii,
+                                            c.robot_radius, c.collision_margin, c.bound, c.sensing_radius,
+                                            vo_config.time_horizon)
+        flat = commanded.reshape(b * n, 2)
+        flat_direction = None if direction is None else direction.reshape(b * n, 2)
+        if c.safety == "min":
+            result = min_projection(obstacles, flat, c.max_speed, direction=flat_direction,
+                                    tolerance=vo_config.tolerance)
+        else:
+            result = sigmoid_projection(obstacles, flat, c.max_speed, vo_config.sigmoid_sharpness,
+                                        tolerance=vo_config.tolerance)
+        velocity = result.velocity.reshape(b, n, 2)
+        if direction is not None and c.safety == "sigmoid":  # back onto the feasible line
+            velocity = np.einsum("bni,bni->bn", velocity, direction)[..., None] * direction
+        velocity, braked = self.brake_conflicts(positions, velocity, obstacle_centres, obstacle_radii)
+        return SafetyResult(velocity, result.projected.reshape(b, n), braked)
+
+    def brake_conflicts(self, positions: np.ndarray, velocity: np.ndarray, obstacle_centres: np.ndarray,
+                        obstacle_radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Stop moving robots whose swept motion conflicts, until none does (at most ``N`` rounds)."""
+        c = self.config
+        velocity = velocity.copy()
+        braked = np.zeros(positions.shape[:2], dtype=bool)
+        rows = np.arange(positions.shape[0])
+        for _ in range(positions.shape[1]):
+            contacts = swept_contacts(positions[rows], velocity[rows] * c.dt, obstacle_centres[rows],
+                                      obstacle_radii[rows], c.robot_radius, c.collision_margin, c.bound)
+            moving = (velocity[rows] != 0.0).any(axis=-1)
+            offenders = contacts.per_robot() & moving
+            hit = offenders.any(axis=1)
+            if not hit.any():
+                break
+            rows, offenders = rows[hit], offenders[hit]
+            stop_env, stop_robot = np.nonzero(offenders)
+            velocity[rows[stop_env], stop_robot] = 0.0
+            braked[rows[stop_env], stop_robot] = True
+        return velocity, braked
