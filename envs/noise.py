@@ -8,6 +8,7 @@ bit for bit whether it runs alone, in a batch of 4,096 or in another worker proc
 from __future__ import annotations
 
 import numpy as np
+from scipy.special import ndtri
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _MIX1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -30,11 +31,12 @@ def derive_keys(seed: int, count: int, stream: int = 0) -> np.ndarray:
 
 
 def standard_normal(keys: np.ndarray, step: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
-    """Standard-normal draws ``(B, *shape)`` for environments ``keys`` ``(B,)`` at steps ``step`` ``(B,)``."""
+    """Standard-normal draws ``(B, *shape)`` for environments ``keys`` ``(B,)`` at steps ``step`` ``(B,)``.
+
+    One 64-bit hash per draw, mapped to a uniform in (0, 1) and through the normal quantile function.
+    """
     size = int(np.prod(shape))
-    counters = step.astype(np.uint64)[:, None] * np.uint64(2 * size) + np.arange(2 * size, dtype=np.uint64)[None]
+    counters = step.astype(np.uint64)[:, None] * np.uint64(size) + np.arange(size, dtype=np.uint64)[None]
     bits = splitmix64(keys.astype(np.uint64)[:, None] ^ splitmix64(counters))
-    uniform = (bits >> np.uint64(11)).astype(np.float64) * (1.0 / 9007199254740992.0)
-    u1, u2 = 1.0 - uniform[:, :size], uniform[:, size:]
-    normal = np.sqrt(-2.0 * np.log(u1)) * np.cos(2.0 * np.pi * u2)
-    return normal.reshape((keys.shape[0],) + tuple(shape))
+    uniform = ((bits >> np.uint64(11)).astype(np.float64) + 0.5) * (1.0 / 9007199254740992.0)
+    return ndtri(uniform).reshape((keys.shape[0],) + tuple(shape))

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from envs.collision import swept_contacts
+from envs.collision import Contacts, swept_contacts
 from envs.config import WorldConfig
 from planners.velocity_obstacle import disk_and_wall_obstacles, min_projection, sigmoid_projection
 
@@ -41,6 +41,7 @@ class SafetyResult:
     velocity: np.ndarray  # (B, N, 2) m/s
     projected: np.ndarray  # (B, N) bool: the commanded velocity lay inside a velocity obstacle
     braked: np.ndarray  # (B, N) bool: stopped by the fallback
+    contacts: Contacts  # swept contacts of the returned velocities (all False when safety is on)
 
 
 class SafetyLayer:
@@ -62,7 +63,7 @@ class SafetyLayer:
         b, n, _ = positions.shape
         if c.safety == "none":
             no = np.zeros((b, n), dtype=bool)
-            return SafetyResult(commanded, no, no)
+            return SafetyResult(commanded, no, no, self.contacts(positions, commanded, obstacle_centres, obstacle_radii))
         vo_config = c.velocity_obstacle
         obstacles = disk_and_wall_obstacles(positions, current_velocities, obstacle_centres, obstacle_radii,
                                             c.robot_radius, c.collision_margin, c.bound, c.sensing_radius,
@@ -78,21 +79,29 @@ class SafetyLayer:
         velocity = result.velocity.reshape(b, n, 2)
         if direction is not None and c.safety == "sigmoid":  # back onto the feasible line
             velocity = np.einsum("bni,bni->bn", velocity, direction)[..., None] * direction
-        velocity, braked = self.brake_conflicts(positions, velocity, obstacle_centres, obstacle_radii)
-        return SafetyResult(velocity, result.projected.reshape(b, n), braked)
+        velocity, braked, contacts = self.brake_conflicts(positions, velocity, obstacle_centres, obstacle_radii)
+        return SafetyResult(velocity, result.projected.reshape(b, n), braked, contacts)
+
+    def contacts(self, positions: np.ndarray, velocity: np.ndarray, obstacle_centres: np.ndarray,
+                 obstacle_radii: np.ndarray) -> Contacts:
+        """Swept contacts of the step that moves every robot at ``velocity`` for ``dt``."""
+        c = self.config
+        return swept_contacts(positions, velocity * c.dt, obstacle_centres, obstacle_radii, c.robot_radius,
+                              c.collision_margin, c.bound)
 
     def brake_conflicts(self, positions: np.ndarray, velocity: np.ndarray, obstacle_centres: np.ndarray,
-                        obstacle_radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Stop moving robots whose swept motion conflicts, until none does (at most ``N`` rounds)."""
-        c = self.config
+                        obstacle_radii: np.ndarray) -> tuple[np.ndarray, np.ndarray, Contacts]:
+        """Stop moving robots whose swept motion conflicts until none does (at most ``N`` rounds).
+
+        Returns the velocities, which robots were braked ``(B, N)``, and the swept contacts of the
+        returned velocities (checked, not assumed: all False unless the start state was in contact).
+        """
         velocity = velocity.copy()
         braked = np.zeros(positions.shape[:2], dtype=bool)
-        rows = np.arange(positions.shape[0])
-        for _ in range(positions.shape[1]):
-            contacts = swept_contacts(positions[rows], velocity[rows] * c.dt, obstacle_centres[rows],
-                                      obstacle_radii[rows], c.robot_radius, c.collision_margin, c.bound)
-            moving = (velocity[rows] != 0.0).any(axis=-1)
-            offenders = contacts.per_robot() & moving
+        contacts = self.contacts(positions, velocity, obstacle_centres, obstacle_radii)
+        current, rows = contacts, np.arange(positions.shape[0])
+        for _ in range(positions.shape[1] + 1):
+            offenders = current.per_robot() & (velocity[rows] != 0.0).any(axis=-1)
             hit = offenders.any(axis=1)
             if not hit.any():
                 break
@@ -100,4 +109,7 @@ class SafetyLayer:
             stop_env, stop_robot = np.nonzero(offenders)
             velocity[rows[stop_env], stop_robot] = 0.0
             braked[rows[stop_env], stop_robot] = True
-        return velocity, braked
+            current = self.contacts(positions[rows], velocity[rows], obstacle_centres[rows], obstacle_radii[rows])
+            for whole, part in zip(contacts, current):
+                whole[rows] = part
+        return velocity, braked, contacts

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from envs.collision import Contacts, swept_contacts
+from envs.collision import Contacts
 from envs.config import WorldConfig
 from envs.dynamics import make_dynamics
 from envs.noise import derive_keys, splitmix64, standard_normal
@@ -117,10 +117,12 @@ class World:
         self.steps[ids] = 0
         self.noise_keys[ids] = np.asarray(noise_keys, dtype=np.uint64).reshape(ids.size)
         # One episode's actuator noise drawn at once: row t is standard_normal(key, t), see envs/noise.py.
+        # Chunks of environments bound the temporary memory of the hashing.
         steps = np.arange(self.config.episode_length)
-        table = standard_normal(np.repeat(self.noise_keys[ids], steps.size), np.tile(steps, ids.size),
-                                self._noise_table.shape[2:])
-        self._noise_table[ids] = table.reshape((ids.size,) + self._noise_table.shape[1:])
+        for chunk in np.array_split(ids, max(1, ids.size // 64)):
+            table = standard_normal(np.repeat(self.noise_keys[chunk], steps.size), np.tile(steps, chunk.size),
+                                    self._noise_table.shape[2:])
+            self._noise_table[chunk] = table.reshape((chunk.size,) + self._noise_table.shape[1:])
         if self._contacts is not None:
             for array in self._contacts:
                 array[ids] = False
@@ -146,8 +148,7 @@ class World:
         safe = self.safety.apply(self.positions, self.velocities, command.velocity, command.direction,
                                  self.obstacle_centres, self.obstacle_radii)
         displacement = safe.velocity * c.dt
-        contacts = swept_contacts(self.positions, displacement, self.obstacle_centres, self.obstacle_radii,
-                                  c.robot_radius, c.collision_margin, c.bound)
+        contacts = safe.contacts
         previous = self._contacts
         if previous is None:
             new_contacts = contacts.count()

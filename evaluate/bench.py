@@ -1,0 +1,225 @@
+"""``python -m evaluate.bench``: speed and memory of the toolkit, side by side with its peers.
+
+Every figure is measured in this run, on this machine; targets are ratios against a peer measured
+in the same run (``--peers``, needs the ``bench`` extra and ``pip install --no-deps pyrvo``).
+Sections are plain functions registered in ``SECTIONS``; later work adds keys by adding a section.
+
+JSON shape (stable across versions; sections add keys)::
+
+    {"single_env": {"N3_K3": {"none": STEPS_PER_S, "sigmoid": ..., "min": ...}, "N5_K4": {...}},
+     "batched_B1024": {same shape}, "safety_us_per_robot_step": {"N3_K3": {"sigmoid": US, "min": US}, ...},
+     "peak_rss_mb_B1024": MB, "peers": {"mpe2_simple_spread_N3": STEPS_PER_S,
+     "vmas_navigation_N3_B1024": STEPS_PER_S}, "ratios": {"single_min_vs_mpe2": X,
+     "batched_none_vs_vmas": X, "batched_min_vs_vmas": X}}
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from envs.config import SAFETY_MODES, WorldConfig
+from envs.world import World
+
+SIZES: dict[str, tuple[int, int]] = {"N3_K3": (3, 3), "N5_K4": (5, 4)}
+BATCH = 1024
+
+
+def _time_loop(step: Callable[[int], Any], seconds: float, min_steps: int = 20) -> float:
+    """Steps per second of ``step(i)``, run for at least ``seconds`` and ``min_steps`` calls."""
+    step(0)  # warm-up
+    count, start = 0, time.perf_counter()
+    while count < min_steps or time.perf_counter() - start < seconds:
+        step(count)
+        count += 1
+    return count / (time.perf_counter() - start)
+
+
+def single_env(seconds: float) -> dict[str, dict[str, float]]:
+    """PettingZoo ``ParallelEnv`` steps/s (one environment, random actions, resets included)."""
+    import envs
+
+    out: dict[str, dict[str, float]] = {}
+    for key, (robots, obstacles) in SIZES.items():
+        out[key] = {}
+        for safety in SAFETY_MODES:
+            env = envs.parallel_env(robots=robots, obstacles=obstacles, safety=safety)
+            env.reset(seed=0)
+            rng = np.random.default_rng(0)
+            table = rng.uniform(-1, 1, (512, robots, env.action_space(env.possible_agents[0]).shape[0])).astype(np.float32)
+            agents = list(env.possible_agents)
+
+            def step(i: int) -> None:
+                if not env.agents:
+                    env.reset()
+                row = table[i % len(table)]
+                env.step({agent: row[n] for n, agent in enumerate(agents)})
+
+            out[key][safety] = _time_loop(step, seconds)
+    return out
+
+
+def _batched_world(robots: int, obstacles: int, safety: str) -> tuple[World, Callable[[int], Any]]:
+    world = World(WorldConfig(robots=robots, obstacles=obstacles, safety=safety), num_envs=BATCH, seed=0)
+    world.reset()
+    table = np.random.default_rng(0).uniform(-1, 1, (16, BATCH, robots, world.action_dim))
+
+    def step(i: int) -> None:
+        result = world.step(table[i % len(table)])
+        done = np.flatnonzero(result.terminated | result.truncated)
+        if done.size:
+            world.reset(env_ids=done)
+
+    return world, step
+
+
+def batched(seconds: float) -> dict[str, dict[str, float]]:
+    """Env-steps/s of the batched world at B = 1024 (steps/s x 1024), auto-reset of finished envs included."""
+    out: dict[str, dict[str, float]] = {}
+    for key, (robots, obstacles) in SIZES.items():
+        out[key] = {safety: BATCH * _time_loop(_batched_world(robots, obstacles, safety)[1], seconds)
+                    for safety in SAFETY_MODES}
+    return out
+
+
+def safety_layer(seconds: float) -> dict[str, dict[str, float]]:
+    """Microseconds per robot-step of the safety layer alone (projection + braking) at B = 1024."""
+    out: dict[str, dict[str, float]] = {}
+    for key, (robots, obstacles) in SIZES.items():
+        out[key] = {}
+        for safety in ("sigmoid", "min"):
+            world, step = _batched_world(robots, obstacles, safety)
+            for i in range(30):  # reach a typical mid-episode state
+                step(i)
+            command = world.dynamics.command(world.headings, world.angular_velocities,
+                                             np.random.default_rng(1).uniform(-1, 1, (BATCH, robots, world.action_dim)),
+                                             np.zeros((BATCH, robots, world.action_dim)))
+
+            def apply(_: int) -> None:
+                world.safety.apply(world.positions, world.velocities, command.velocity, command.direction,
+                                   world.obstacle_centres, world.obstacle_radii)
+
+            out[key][safety] = 1e6 / (_time_loop(apply, seconds) * BATCH * robots)
+    return out
+
+
+def peak_rss_mb(seconds: float) -> float:
+    """Peak resident memory (MB) of a fresh process that builds and steps a B = 1024 world (N=3, K=3, min)."""
+    code = ("import time, resource; from evaluate.bench import _batched_world; w, step = _batched_world(3, 3, 'min'); "
+            f"t = time.perf_counter()\nwhile time.perf_counter() - t < {seconds}: step(0)\n"
+            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)")
+    output = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return int(output.stdout.strip().splitlines()[-1]) / 1024.0
+
+
+def peers(seconds: float) -> dict[str, float]:
+    """The peers, measured the same way: mpe2 simple_spread (N=3, continuous, one env) and VMAS navigation."""
+    from mpe2 import simple_spread_v3
+
+    env = simple_spread_v3.parallel_env(N=3, continuous_actions=True)
+    env.reset(seed=0)
+    agents = list(env.possible_agents)
+    table = np.random.default_rng(0).uniform(0, 1, (512, len(agents), 5)).astype(np.float32)
+
+    def mpe_step(i: int) -> None:
+        if not env.agents:
+            env.reset()
+        row = table[i % len(table)]
+        env.step({agent: row[n] for n, agent in enumerate(agents)})
+
+    result = {"mpe2_simple_spread_N3": _time_loop(mpe_step, seconds)}
+
+    import torch
+    import vmas
+
+    vmas_env = vmas.make_env("navigation", num_envs=BATCH, device="cpu", continuous_actions=True, n_agents=3, seed=0)
+    vmas_env.reset()
+    generator = torch.Generator().manual_seed(0)
+    actions = [[torch.rand(BATCH, 2, generator=generator) * 2 - 1 for _ in vmas_env.agents] for _ in range(16)]
+
+    def vmas_step(i: int) -> None:
+        _, _, dones, _ = vmas_env.step(actions[i % len(actions)])
+        for index in torch.nonzero(dones).flatten().tolist():
+            vmas_env.reset_at(index)
+
+    result["vmas_navigation_N3_B1024"] = BATCH * _time_loop(vmas_step, seconds)
+    return result
+
+
+SECTIONS: dict[str, Callable[[float], Any]] = {
+    "single_env": single_env,
+    "batched_B1024": batched,
+    "safety_us_per_robot_step": safety_layer,
+    "peak_rss_mb_B1024": peak_rss_mb,
+}
+PEER_SECTIONS: dict[str, Callable[[float], Any]] = {"peers": peers}
+
+
+def ratios(results: dict[str, Any]) -> dict[str, float]:
+    """The target ratios (ours / peer) from results that include ``peers``."""
+    p = results["peers"]
+    return {
+        "single_min_vs_mpe2": results["single_env"]["N3_K3"]["min"] / p["mpe2_simple_spread_N3"],
+        "batched_none_vs_vmas": results["batched_B1024"]["N3_K3"]["none"] / p["vmas_navigation_N3_B1024"],
+        "batched_min_vs_vmas": results["batched_B1024"]["N3_K3"]["min"] / p["vmas_navigation_N3_B1024"],
+    }
+
+
+def _print_table(results: dict[str, Any]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title="evaluate.bench")
+    table.add_column("measure")
+    table.add_column("value", justify="right")
+
+    def walk(prefix: str, value: Any) -> None:
+        if isinstance(value, dict):
+            for key, inner in value.items():
+                walk(f"{prefix}.{key}" if prefix else key, inner)
+        else:
+            table.add_row(prefix, f"{value:,.3f}" if isinstance(value, float) else str(value))
+
+    walk("", results)
+    Console().print(table)
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    parser = argparse.ArgumentParser(prog="python -m evaluate.bench", description=__doc__.splitlines()[0])
+    parser.add_argument("--peers", action="store_true", help="also measure mpe2, VMAS (and later RVO2) in this run")
+    parser.add_argument("--json", type=Path, help="write the results as JSON to this path")
+    parser.add_argument("--seconds", type=float, default=2.0, help="measuring time per figure (default 2 s)")
+    parser.add_argument("--only", help=f"comma-separated sections to run; default all of {sorted(SECTIONS)}")
+    args = parser.parse_args(argv)
+    if args.seconds <= 0:
+        parser.error("--seconds must be > 0")
+    sections = dict(SECTIONS)
+    if args.only:
+        unknown = set(args.only.split(",")) - set(sections)
+        if unknown:
+            parser.error(f"unknown section(s) {sorted(unknown)}; valid: {sorted(sections)}")
+        sections = {k: v for k, v in sections.items() if k in args.only.split(",")}
+    if args.peers:
+        sections.update(PEER_SECTIONS)
+    from tqdm import tqdm
+
+    results: dict[str, Any] = {}
+    for name, section in tqdm(sections.items(), desc="bench", unit="section"):
+        results[name] = section(args.seconds)
+    if args.peers and {"single_env", "batched_B1024"} <= set(results):
+        results["ratios"] = ratios(results)
+    _print_table(results)
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=2))
+    return results
+
+
+if __name__ == "__main__":
+    main()

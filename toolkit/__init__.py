@@ -1,0 +1,1 @@
+"""Learners, training and the shared policy interface."""

@@ -1,0 +1,512 @@
+"""MADDPG (Lowe et al., 2017) on the batched ``World``, written to be read top to bottom (CleanRL style).
+
+The paper's MARL and MARL+RVO are this one trainer:
+
+- **MARL**: world safety ``"none"`` in training and at inference.
+- **MARL+RVO** (paper Algorithm 1): world safety ``"sigmoid"`` during training (the smooth shifted-sigmoid
+  velocity-obstacle projection, so the transition stays continuous in the action and the deterministic
+  policy gradient exists) and ``"min"`` at inference. The projection penalty ``r_C`` is already part of the
+  world's team reward.
+
+Pieces, in order: hyperparameters (``MADDPGConfig``, one dataclass; the paper's values are the defaults),
+seeding (``seed_everything``, the one place), networks (one deterministic tanh ``Actor`` per robot that
+sees only its own observation; one centralized ``Critic`` per robot, ``Q_n(o_1..o_N, a_1..a_N)``, or one
+shared actor/critic with a robot-index one-hot when ``share_parameters``), the vectorized
+``ReplayBuffer``, the update (``MADDPG.update``) and the data-collection loop (``MADDPGTrainer``).
+
+Design choices (documented here once):
+
+- The replay buffer stores the **raw policy action** (the actor's output plus exploration noise, clipped
+  to [-1, 1]), not the velocity the safety layer produced. The safety projection happens inside the
+  world, so it is part of the environment transition ``p(o' | o, a)``; the critic learns ``Q(o, a)`` of
+  the action the actor actually outputs, and ``grad_a Q`` is the gradient the actor needs. This is why the
+  sigmoid projection matters: it keeps that transition smooth in ``a``.
+- ``done`` is ``terminated`` only (all goals covered). Truncation at ``episode_length`` bootstraps.
+- Timesteps count environment transitions (one batched world step of ``B`` envs = ``B`` timesteps), like
+  SB3. ``learning_starts`` and the exploration schedule count the same.
+- Exploration: uniform random actions until ``learning_starts`` transitions are stored, then Gaussian
+  noise with a standard deviation decaying linearly from ``noise_start`` to ``noise_end`` over the first
+  ``exploration_fraction`` of the run.
+- Learning rate: the openai/maddpg reference uses Adam 1e-2 with 64 units on simple_spread. On this world
+  1e-2 was unstable in our short tuning runs (critic divergence); ``1e-3`` for both actor and critic
+  trained well, so it is the default (see the run notes in ``toolkit/configs/marl-rvo.yaml``).
+- As in openai/maddpg, the actor loss adds ``actor_reg * mean(pre_tanh^2)`` so the tanh does not saturate.
+- Update ratio: every ``train_every`` batched world steps, ``updates_per_step`` gradient rounds; one round
+  samples one minibatch, updates all critics, then all actors (each against its updated critic), then
+  soft-updates every target network.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping
+
+import numpy as np
+import torch
+import torch.nn as nn
+
+from envs.config import WorldConfig
+from envs.world import World
+
+
+# --- hyperparameters -----------------------------------------------------------------------------
+@dataclass
+class MADDPGConfig:
+    """All MADDPG hyperparameters. *paper*: Khan et al. 2019; *ref*: openai/maddpg defaults."""
+
+    gamma: float = 0.95  # *paper*
+    buffer_size: int = 100_000  # transitions, *paper*
+    batch_size: int = 1024  # *paper*
+    hidden: int = 128  # units in each of the 2 hidden layers (*paper*: 2-layer MLP, size varies; *ref* 64)
+    actor_lr: float = 1e-3  # Adam (*paper*); *ref* 1e-2, see module docstring
+    critic_lr: float = 1e-3
+    tau: float = 0.01  # soft target update, *ref*
+    grad_clip: float = 0.5  # max gradient norm per network, *ref*
+    actor_reg: float = 1e-3  # weight of mean(pre_tanh^2) in the actor loss, *ref*
+    reward_scale: float = 1.0  # rewards are multiplied by this in the Bellman target
+    noise_start: float = 0.3  # Gaussian exploration std on actions in [-1, 1]
+    noise_end: float = 0.05
+    exploration_fraction: float = 0.5  # of total timesteps over which the std decays linearly
+    learning_starts: int = 25_600  # transitions collected with uniform random actions first, *ref*
+    train_every: int = 1  # batched world steps between update rounds
+    updates_per_step: int = 1  # gradient rounds each time
+    num_envs: int = 64  # B, environments stepped together by one World
+    share_parameters: bool = False  # one actor and one critic for all robots (+ robot one-hot)
+    save_replay: bool = False  # write the replay buffer into checkpoints (large) for exact resumes
+    torch_threads: int = 1
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("buffer_size", "batch_size", "hidden", "train_every", "updates_per_step", "num_envs", "torch_threads"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"{name}: must be an int >= 1, got {value!r}")
+        if not 0.0 <= self.gamma < 1.0:
+            raise ValueError(f"gamma: must lie in [0, 1), got {self.gamma}")
+        if not 0.0 < self.tau <= 1.0:
+            raise ValueError(f"tau: must lie in (0, 1], got {self.tau}")
+        for name in ("actor_lr", "critic_lr", "grad_clip", "reward_scale"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name}: must be > 0, got {getattr(self, name)}")
+        for name in ("noise_start", "noise_end", "actor_reg", "learning_starts"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
+        if not 0.0 <= self.exploration_fraction <= 1.0:
+            raise ValueError(f"exploration_fraction: must lie in [0, 1], got {self.exploration_fraction}")
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "MADDPGConfig":
+        valid = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - valid)
+        if unknown:
+            raise TypeError(f"unknown MADDPG parameter(s) {unknown}; valid: {sorted(valid)}")
+        return cls(**dict(data))
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+# --- seeding (the one place) -----------------------------------------------------------------------
+def seed_everything(seed: int, threads: int = 1) -> tuple[np.random.Generator, torch.Generator]:
+    """Seed torch's global generator (network initialisation) and return the run's two generators:
+    numpy for exploration noise and random warm-up actions, torch for replay sampling."""
+    torch.manual_seed(seed)
+    torch.set_num_threads(threads)
+    sampler = torch.Generator().manual_seed(seed + 1)
+    return np.random.default_rng([seed, 2]), sampler
+
+
+# --- networks ------------------------------------------------------------------------------------
+def mlp(in_dim: int, hidden: int, out_dim: int) -> nn.Sequential:
+    """The paper's 2-hidden-layer MLP with ReLUs."""
+    return nn.Sequential(nn.Linear(in_dim, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(),
+                         nn.Linear(hidden, out_dim))
+
+
+class Actors(nn.Module):
+    """The team's decentralized deterministic policies: ``mu_n(o_n) = tanh(MLP_n(o_n))``.
+
+    ``N`` separate MLPs, or one shared MLP whose input also carries robot ``n``'s one-hot index.
+    ``forward(obs (b, N, obs_dim)) -> (actions (b, N, A) in [-1, 1], pre_tanh (b, N, A))``; robot n's
+    action depends on ``obs[:, n]`` only.
+    """
+
+    def __init__(self, robots: int, obs_dim: int, action_dim: int, hidden: int, share_parameters: bool) -> None:
+        super().__init__()
+        self.robots, self.obs_dim, self.action_dim, self.shared = robots, obs_dim, action_dim, share_parameters
+        extra = robots if share_parameters else 0
+        self.nets = nn.ModuleList(mlp(obs_dim + extra, hidden, action_dim) for _ in range(1 if share_parameters else robots))
+
+    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        if self.shared:
+            b = obs.shape[0]
+            index = torch.eye(self.robots, dtype=obs.dtype).expand(b, -1, -1)
+            pre = self.nets[0](torch.cat([obs, index], dim=-1))
+        else:
+            pre = torch.stack([net(obs[:, n]) for n, net in enumerate(self.nets)], dim=1)
+        return torch.tanh(pre), pre
+
+
+class Critics(nn.Module):
+    """Centralized critics ``Q_n(o_1..o_N, a_1..a_N)``, one per robot (or one shared + one-hot of n).
+
+    ``forward(joint_obs (b, N*obs_dim), joint_actions (N, b, N*A) or (b, N*A)) -> q (b, N)``. A 3-D
+    ``joint_actions`` gives critic ``n`` its own joint action ``joint_actions[n]`` (the actor update).
+    """
+
+    def __init__(self, robots: int, obs_dim: int, action_dim: int, hidden: int, share_parameters: bool) -> None:
+        super().__init__()
+        self.robots, self.shared = robots, share_parameters
+        in_dim = robots * (obs_dim + action_dim) + (robots if share_parameters else 0)
+        self.nets = nn.ModuleList(mlp(in_dim, hidden, 1) for _ in range(1 if share_parameters else robots))
+
+    def forward(self, joint_obs: torch.Tensor, joint_actions: torch.Tensor) -> torch.Tensor:
+        n_robots, b = self.robots, joint_obs.shape[0]
+        if joint_actions.dim() == 2:
+            joint_actions = joint_actions.expand(n_robots, -1, -1)
+        if self.shared:
+            index = torch.eye(n_robots, dtype=joint_obs.dtype)[:, None, :].expand(-1, b, -1)
+            inputs = torch.cat([joint_obs.expand(n_robots, -1, -1), joint_actions, index], dim=-1)
+            return self.nets[0](inputs.reshape(n_robots * b, -1)).reshape(n_robots, b).T
+        return torch.cat([net(torch.cat([joint_obs, joint_actions[n]], dim=-1)) for n, net in enumerate(self.nets)], dim=1)
+
+
+def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
+    """``target <- (1 - tau) target + tau source``."""
+    with torch.no_grad():
+        for t, s in zip(target.parameters(), source.parameters()):
+            t.lerp_(s, tau)
+
+
+def clip_per_network(nets: nn.ModuleList, max_norm: float) -> torch.Tensor:
+    """Clip each member network's gradient norm separately (each robot's network is its own model)."""
+    return torch.stack([torch.nn.utils.clip_grad_norm_(net.parameters(), max_norm) for net in nets])
+
+
+# --- replay buffer -------------------------------------------------------------------------------
+@dataclass
+class Batch:
+    obs: torch.Tensor  # (b, N, obs_dim)
+    actions: torch.Tensor  # (b, N, A) raw policy actions (see module docstring)
+    rewards: torch.Tensor  # (b,) team reward
+    next_obs: torch.Tensor  # (b, N, obs_dim)
+    dones: torch.Tensor  # (b,) 1.0 where terminated (not truncated)
+
+
+class ReplayBuffer:
+    """Ring buffer of team transitions, filled ``B`` at a time, sampled uniformly (torch tensors)."""
+
+    def __init__(self, capacity: int, robots: int, obs_dim: int, action_dim: int) -> None:
+        self.capacity, self.size, self.position = capacity, 0, 0
+        self.obs = torch.zeros(capacity, robots, obs_dim)
+        self.actions = torch.zeros(capacity, robots, action_dim)
+        self.rewards = torch.zeros(capacity)
+        self.next_obs = torch.zeros(capacity, robots, obs_dim)
+        self.dones = torch.zeros(capacity)
+
+    def add(self, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray, next_obs: np.ndarray,
+            dones: np.ndarray) -> None:
+        """Store ``B`` transitions (arrays with the batch axis first)."""
+        count = obs.shape[0]
+        index = (self.position + torch.arange(count)) % self.capacity
+        self.obs[index] = torch.as_tensor(obs, dtype=torch.float32)
+        self.actions[index] = torch.as_tensor(actions, dtype=torch.float32)
+        self.rewards[index] = torch.as_tensor(rewards, dtype=torch.float32)
+        self.next_obs[index] = torch.as_tensor(next_obs, dtype=torch.float32)
+        self.dones[index] = torch.as_tensor(dones, dtype=torch.float32)
+        self.position = int((self.position + count) % self.capacity)
+        self.size = min(self.size + count, self.capacity)
+
+    def sample(self, batch_size: int, generator: torch.Generator) -> Batch:
+        index = torch.randint(0, self.size, (batch_size,), generator=generator)
+        return Batch(self.obs[index], self.actions[index], self.rewards[index], self.next_obs[index], self.dones[index])
+
+    def state_dict(self) -> dict[str, torch.Tensor]:
+        n = self.size
+        return {"obs": self.obs[:n], "actions": self.actions[:n], "rewards": self.rewards[:n],
+                "next_obs": self.next_obs[:n], "dones": self.dones[:n],
+                "position": torch.tensor(self.position)}
+
+    def load_state_dict(self, state: Mapping[str, torch.Tensor]) -> None:
+        n = min(state["obs"].shape[0], self.capacity)
+        for name in ("obs", "actions", "rewards", "next_obs", "dones"):
+            getattr(self, name)[:n] = state[name][:n]
+        self.size, self.position = n, int(state["position"]) % self.capacity
+
+
+# --- the learner ---------------------------------------------------------------------------------
+class MADDPG(nn.Module):
+    """Actors, critics, their targets and optimizers, and the MADDPG update."""
+
+    def __init__(self, robots: int, obs_dim: int, action_dim: int, config: MADDPGConfig) -> None:
+        super().__init__()
+        self.config, self.robots, self.obs_dim, self.action_dim = config, robots, obs_dim, action_dim
+        h, shared = config.hidden, config.share_parameters
+        self.actors = Actors(robots, obs_dim, action_dim, h, shared)
+        self.critics = Critics(robots, obs_dim, action_dim, h, shared)
+        self.target_actors = Actors(robots, obs_dim, action_dim, h, shared)
+        self.target_critics = Critics(robots, obs_dim, action_dim, h, shared)
+        self.target_actors.load_state_dict(self.actors.state_dict())
+        self.target_critics.load_state_dict(self.critics.state_dict())
+        for p in list(self.target_actors.parameters()) + list(self.target_critics.parameters()):
+            p.requires_grad_(False)
+        # Adam is elementwise, so one optimizer over all robots' networks equals one per robot.
+        self.actor_optimizer = torch.optim.Adam(self.actors.parameters(), lr=config.actor_lr)
+        self.critic_optimizer = torch.optim.Adam(self.critics.parameters(), lr=config.critic_lr)
+        self.updates = 0
+
+    def bellman_targets(self, batch: Batch) -> torch.Tensor:
+        """``y_n = s r + gamma (1 - done) Q'_n(o', mu'(o'))``, ``(b, N)``."""
+        c = self.config
+        with torch.no_grad():
+            next_actions, _ = self.target_actors(batch.next_obs)
+            b = batch.obs.shape[0]
+            q_next = self.target_critics(batch.next_obs.reshape(b, -1), next_actions.reshape(b, -1))
+            return c.reward_scale * batch.rewards[:, None] + c.gamma * (1.0 - batch.dones[:, None]) * q_next
+
+    def critic_loss(self, batch: Batch, targets: torch.Tensor | None = None) -> torch.Tensor:
+        """Sum over robots of each critic's mean squared Bellman error."""
+        targets = self.bellman_targets(batch) if targets is None else targets
+        b = batch.obs.shape[0]
+        q = self.critics(batch.obs.reshape(b, -1), batch.actions.reshape(b, -1))
+        return (q - targets).pow(2).mean(dim=0).sum()
+
+    def actor_losses(self, batch: Batch) -> torch.Tensor:
+        """Per-robot actor losses ``(N,)``: ``-Q_n(o, a_1..mu_n(o_n)..a_N) + reg * mean(pre_tanh_n^2)``.
+
+        Critic ``n`` sees robot ``n``'s action from its current actor and every other robot's action
+        from the buffer (constants), so ``loss_n`` differentiates only through robot ``n``'s action
+        (Lowe et al.): its gradient w.r.t. another robot's actor is exactly zero.
+        """
+        b, n_robots = batch.obs.shape[0], self.robots
+        policy_actions, pre_tanh = self.actors(batch.obs)  # (b, N, A)
+        own = torch.eye(n_robots, dtype=torch.bool)[:, None, :, None]  # (N, 1, N, 1): slot n of joint n
+        joint = torch.where(own, policy_actions[None], batch.actions[None].detach())  # (N, b, N, A)
+        q = self.critics(batch.obs.reshape(b, -1), joint.reshape(n_robots, b, -1))  # (b, N)
+        regulariser = pre_tanh.pow(2).mean(dim=(0, 2))
+        return -q.mean(dim=0) + self.config.actor_reg * regulariser
+
+    def update(self, batch: Batch) -> dict[str, float]:
+        """One MADDPG round on a minibatch: critics, then actors, then soft target updates."""
+        c = self.config
+        targets = self.bellman_targets(batch)
+        critic_loss = self.critic_loss(batch, targets)
+        self.critic_optimizer.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        critic_norm = clip_per_network(self.critics.nets, c.grad_clip)
+        self.critic_optimizer.step()
+
+        self.critics.requires_grad_(False)  # the actor step must not spend time on critic gradients
+        actor_losses = self.actor_losses(batch)
+        self.actor_optimizer.zero_grad(set_to_none=True)
+        actor_losses.sum().backward()  # robot n's actor receives only loss_n's gradient
+        actor_norm = clip_per_network(self.actors.nets, c.grad_clip)
+        self.actor_optimizer.step()
+        self.critics.requires_grad_(True)
+
+        soft_update(self.target_actors, self.actors, c.tau)
+        soft_update(self.target_critics, self.critics, c.tau)
+        self.updates += 1
+        return {"loss/critic": critic_loss.item() / self.robots, "loss/actor": actor_losses.mean().item(),
+                "q/target_mean": targets.mean().item(), "grad/critic_norm": critic_norm.mean().item(),
+                "grad/actor_norm": actor_norm.mean().item()}
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Deterministic team action ``(B, N, A)`` for observations ``(B, N, obs_dim)``."""
+        actions, _ = self.actors(torch.as_tensor(obs, dtype=torch.float32))
+        return actions.numpy()
+
+    def training_state(self) -> dict[str, Any]:
+        return {"actor_optimizer": self.actor_optimizer.state_dict(),
+                "critic_optimizer": self.critic_optimizer.state_dict(), "updates": self.updates}
+
+    def load_training_state(self, state: Mapping[str, Any]) -> None:
+        self.actor_optimizer.load_state_dict(state["actor_optimizer"])
+        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
+        self.updates = int(state["updates"])
+
+
+# --- the training loop ---------------------------------------------------------------------------
+class MADDPGTrainer:
+    """Collects experience from one batched ``World`` and trains ``MADDPG`` on it.
+
+    ``world_config.safety`` is the *training* safety mode (``"sigmoid"`` for MARL+RVO, ``"none"`` for
+    MARL). ``learn(total_timesteps, hook)`` runs until ``steps >= total_timesteps``, calling
+    ``hook(self)`` after every batched world step (evaluation, logging, checkpoints live there).
+    """
+
+    def __init__(self, config: MADDPGConfig, world_config: WorldConfig) -> None:
+        self.config, self.world_config = config, world_config
+        self.rng, self.sampler = seed_everything(config.seed, config.torch_threads)
+        self.world = World(world_config, num_envs=config.num_envs, seed=config.seed)
+        self.agent = MADDPG(world_config.robots, self.world.obs_dim, self.world.action_dim, config)
+        self.buffer = ReplayBuffer(config.buffer_size, world_config.robots, self.world.obs_dim, self.world.action_dim)
+        self.steps = 0  # environment transitions collected
+        self.total_timesteps = 0
+        self.obs = self.world.reset()
+        b = config.num_envs
+        self._episode_return, self._episode_length = np.zeros(b), np.zeros(b, dtype=np.int64)
+        self._episode_collisions = np.zeros(b, dtype=np.int64)
+        self.finished: list[dict[str, float]] = []  # episodes that ended since the hook last cleared it
+        self.last_metrics: dict[str, float] = {}
+        self.warmup_until = config.learning_starts
+
+    # exploration schedule
+    def noise_std(self) -> float:
+        c = self.config
+        span = c.exploration_fraction * max(self.total_timesteps, 1)
+        fraction = 1.0 if span <= 0 else min(1.0, self.steps / span)
+        return c.noise_start + (c.noise_end - c.noise_start) * fraction
+
+    def explore(self, obs: np.ndarray) -> np.ndarray:
+        """Behaviour actions ``(B, N, A)``: uniform during warm-up, then policy + Gaussian noise, in [-1, 1]."""
+        if self.steps < self.warmup_until:
+            return self.rng.uniform(-1.0, 1.0, obs.shape[:2] + (self.world.action_dim,))
+        actions = self.agent.act(obs)
+        return np.clip(actions + self.noise_std() * self.rng.standard_normal(actions.shape), -1.0, 1.0)
+
+    def collect(self) -> None:
+        """One batched world step: act, store transitions, reset finished environments."""
+        actions = self.explore(self.obs)
+        result = self.world.step(actions)
+        self.buffer.add(self.obs, actions, result.rewards, result.observations, result.terminated)
+        self.steps += self.world.num_envs
+        self._episode_return += result.rewards
+        self._episode_length += 1
+        self._episode_collisions += result.collisions
+        done = np.flatnonzero(result.terminated | result.truncated)
+        self.obs = result.observations
+        if done.size:
+            for i in done:
+                self.finished.append({"return": float(self._episode_return[i]), "length": int(self._episode_length[i]),
+                                      "success": float(result.success[i] and self._episode_collisions[i] == 0),
+                                      "collisions": int(self._episode_collisions[i])})
+            self._episode_return[done], self._episode_length[done], self._episode_collisions[done] = 0.0, 0, 0
+            self.obs = self.world.reset(env_ids=done)
+
+    def train_step(self) -> None:
+        """Collect one batched step, then run the update rounds that are due."""
+        self.collect()
+        c = self.config
+        if self.steps < self.warmup_until or self.buffer.size < c.batch_size:
+            return
+        if (self.steps // self.world.num_envs) % c.train_every == 0:
+            for _ in range(c.updates_per_step):
+                self.last_metrics = self.agent.update(self.buffer.sample(c.batch_size, self.sampler))
+
+    def learn(self, total_timesteps: int, hook: Callable[["MADDPGTrainer"], None] | None = None) -> None:
+        self.total_timesteps = total_timesteps
+        while self.steps < total_timesteps:
+            self.train_step()
+            if hook is not None:
+                hook(self)
+
+    # checkpoint support
+    def model_state(self) -> dict[str, torch.Tensor]:
+        return dict(self.agent.state_dict())
+
+    def training_state(self) -> dict[str, Any]:
+        return {**self.agent.training_state(), "steps": self.steps,
+                "sampler": self.sampler.get_state(),
+                "rng": _generator_state_tensor(self.rng)}
+
+    def load(self, model: Mapping[str, torch.Tensor], training: Mapping[str, Any] | None,
+             replay: Mapping[str, torch.Tensor] | None = None) -> None:
+        """Restore networks (and, for resuming, optimizers, step counter, generators, replay buffer).
+
+        Without a saved replay buffer the buffer refills: ``learning_starts`` new transitions (collected
+        with the restored policy plus exploration noise, not uniform actions) before updates resume.
+        The environments restart on fresh scenarios drawn from ``(seed, steps)``.
+        """
+        from toolkit.checkpoint import load_state_dict_checked
+
+        load_state_dict_checked(self.agent, model, "resume")
+        if training is None:
+            return
+        self.agent.load_training_state(training)
+        self.steps = int(training["steps"])
+        self.sampler.set_state(training["sampler"])
+        self.rng = _generator_from_tensor(training["rng"])
+        self.obs = self.world.reset(seed=int(self.config.seed * 1_000_003 + self.steps))
+        self._episode_return[:], self._episode_length[:], self._episode_collisions[:] = 0.0, 0, 0
+        if replay is not None:
+            self.buffer.load_state_dict(replay)
+            self.warmup_until = 0
+        else:
+            self.warmup_until = 0
+            self._refill(self.config.learning_starts)
+
+    def _refill(self, transitions: int) -> None:
+        while self.buffer.size < min(transitions, self.config.buffer_size):
+            actions = np.clip(self.agent.act(self.obs) + self.noise_std() * self.rng.standard_normal(
+                self.obs.shape[:2] + (self.world.action_dim,)), -1.0, 1.0)
+            result = self.world.step(actions)
+            self.buffer.add(self.obs, actions, result.rewards, result.observations, result.terminated)
+            done = np.flatnonzero(result.terminated | result.truncated)
+            self.obs = result.observations if not done.size else self.world.reset(env_ids=done)
+
+    def replay_state(self) -> dict[str, torch.Tensor] | None:
+        return self.buffer.state_dict() if self.config.save_replay else None
+
+
+def _generator_state_tensor(rng: np.random.Generator) -> dict[str, Any]:
+    """A numpy PCG64 generator's state as plain ints (weights_only-loadable)."""
+    state = rng.bit_generator.state
+    return {"bit_generator": state["bit_generator"], "state": int(state["state"]["state"]),
+            "inc": int(state["state"]["inc"]), "has_uint32": int(state["has_uint32"]), "uinteger": int(state["uinteger"])}
+
+
+def _generator_from_tensor(data: Mapping[str, Any]) -> np.random.Generator:
+    rng = np.random.default_rng()
+    rng.bit_generator.state = {"bit_generator": data["bit_generator"],
+                               "state": {"state": int(data["state"]), "inc": int(data["inc"])},
+                               "has_uint32": int(data["has_uint32"]), "uinteger": int(data["uinteger"])}
+    return rng
+
+
+# --- speed measurements (called by the benchmark) -------------------------------------------------
+def measure_update_speed(robots: int = 3, obstacles: int = 3, batch_size: int = 1024, hidden: int = 128,
+                         seconds: float = 5.0, threads: int = 1, dynamics: str = "holonomic",
+                         share_parameters: bool = False) -> dict[str, float]:
+    """MADDPG update rounds per second (all robots' critics + actors + targets) on random data."""
+    config = MADDPGConfig(batch_size=batch_size, hidden=hidden, torch_threads=threads, buffer_size=max(batch_size, 10_000),
+                          share_parameters=share_parameters)
+    rng, sampler = seed_everything(0, threads)
+    world = World(WorldConfig(robots=robots, obstacles=obstacles, dynamics=dynamics), num_envs=1)
+    agent = MADDPG(robots, world.obs_dim, world.action_dim, config)
+    buffer = ReplayBuffer(config.buffer_size, robots, world.obs_dim, world.action_dim)
+    size = config.buffer_size
+    buffer.add(rng.standard_normal((size, robots, world.obs_dim)), rng.uniform(-1, 1, (size, robots, world.action_dim)),
+               rng.standard_normal(size), rng.standard_normal((size, robots, world.obs_dim)), np.zeros(size))
+    for _ in range(3):
+        agent.update(buffer.sample(batch_size, sampler))
+    count, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        agent.update(buffer.sample(batch_size, sampler))
+        count += 1
+    elapsed = time.perf_counter() - start
+    return {"updates_per_s": count / elapsed, "ms_per_update": 1e3 * elapsed / count, "robots": robots,
+            "batch_size": batch_size, "hidden": hidden, "threads": threads}
+
+
+def measure_training_speed(robots: int = 3, obstacles: int = 3, safety: str = "sigmoid", seconds: float = 10.0,
+                           config: MADDPGConfig | None = None, dynamics: str = "holonomic") -> dict[str, float]:
+    """Training throughput with updates running: environment transitions per second (and updates/s),
+    measured after the warm-up is over (the buffer is pre-filled with ``batch_size`` random transitions)."""
+    config = config or MADDPGConfig()
+    config = dataclasses.replace(config, learning_starts=0)
+    trainer = MADDPGTrainer(config, WorldConfig(robots=robots, obstacles=obstacles, dynamics=dynamics, safety=safety))
+    trainer.total_timesteps = 10**9
+    trainer.warmup_until = config.batch_size
+    while trainer.steps < config.batch_size:
+        trainer.collect()
+    steps0, updates0, start = trainer.steps, trainer.agent.updates, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        trainer.train_step()
+    elapsed = time.perf_counter() - start
+    return {"env_steps_per_s": (trainer.steps - steps0) / elapsed,
+            "updates_per_s": (trainer.agent.updates - updates0) / elapsed,
+            "num_envs": config.num_envs, "robots": robots, "safety": safety}
