@@ -3,48 +3,17 @@
 Between two steps every robot moves on the straight segment ``x(t) -> x(t) + v dt`` (see
 ``envs/dynamics/base.py``), so the relative motion of any pair is linear in time and its minimum
 distance over the step has a closed form. These checks are exact for that motion, not sampled.
-Shapes: ``B`` environments, ``N`` robots, ``K`` obstacles.
+Shapes: ``B`` environments, ``N`` robots, ``K`` obstacles. The kernels are compiled with numba and
+loop over environments and robots in machine code; one code path serves B = 1 and B = 4,096.
 """
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
-
-
-def min_distance_along(start: np.ndarray, displacement: np.ndarray) -> np.ndarray:
-    """Minimum of ``|start + s * displacement|`` over ``s in [0, 1]``; inputs ``(..., 2)``, output ``(...)``."""
-    dd = np.einsum("...i,...i->...", displacement, displacement)
-    s = np.clip(-np.einsum("...i,...i->...", start, displacement) / np.maximum(dd, 1e-300), 0.0, 1.0)
-    closest = start + s[..., None] * displacement
-    return np.sqrt(np.einsum("...i,...i->...", closest, closest))
-
-
-def robot_pair_distance(positions: np.ndarray, displacements: np.ndarray) -> np.ndarray:
-    """Minimum centre distance of every robot pair over the step, ``(B, N, N)`` (diagonal = inf)."""
-    rel = positions[:, None, :, :] - positions[:, :, None, :]
-    rel_disp = displacements[:, None, :, :] - displacements[:, :, None, :]
-    distance = min_distance_along(rel, rel_disp)
-    n = positions.shape[1]
-    distance[:, np.arange(n), np.arange(n)] = np.inf
-    return distance
-
-
-def robot_obstacle_distance(positions: np.ndarray, displacements: np.ndarray,
-                            obstacle_centres: np.ndarray) -> np.ndarray:
-    """Minimum centre distance between every robot and every static obstacle over the step, ``(B, N, K)``."""
-    rel = positions[:, :, None, :] - obstacle_centres[:, None, :, :]
-    return min_distance_along(rel, np.broadcast_to(displacements[:, :, None, :], rel.shape))
-
-
-def wall_clearance(positions: np.ndarray, displacements: np.ndarray, bound: float) -> np.ndarray:
-    """Smallest distance from a robot centre to the boundary of ``[-bound, bound]^2`` over the step, ``(B, N)``.
-
-    The distance to each wall is linear along the segment, so its minimum is at an end point.
-    """
-    end = positions + displacements
-    return np.minimum(bound - np.abs(positions).max(axis=-1), bound - np.abs(end).max(axis=-1))
+from numba import njit
 
 
 class Contacts(NamedTuple):
@@ -64,6 +33,56 @@ class Contacts(NamedTuple):
                 + self.robot_wall.sum(axis=1))
 
 
+@njit(cache=True, inline="always")
+def min_distance_along(px: float, py: float, dx: float, dy: float) -> float:
+    """Minimum of ``|p + s d|`` over ``s in [0, 1]`` (the closest approach of a linear relative motion)."""
+    dd = dx * dx + dy * dy
+    s = 0.0
+    if dd > 0.0:
+        s = min(1.0, max(0.0, -(px * dx + py * dy) / dd))
+    cx, cy = px + s * dx, py + s * dy
+    return math.sqrt(cx * cx + cy * cy)
+
+
+@njit(cache=True)
+def env_contacts(b: int, positions: np.ndarray, displacements: np.ndarray, obstacle_centres: np.ndarray,
+                 obstacle_radii: np.ndarray, robot_radius: float, margin: float, bound: float,
+                 robot_robot: np.ndarray, robot_obstacle: np.ndarray, robot_wall: np.ndarray) -> None:
+    """Fill environment ``b``'s rows of the three contact arrays (see ``swept_contacts``)."""
+    n, k = positions.shape[1], obstacle_centres.shape[1]
+    pair = 2.0 * robot_radius + margin
+    wall = robot_radius + margin
+    for i in range(n):
+        xi, yi = positions[b, i, 0], positions[b, i, 1]
+        ux, uy = displacements[b, i, 0], displacements[b, i, 1]
+        robot_robot[b, i, i] = False
+        for j in range(i + 1, n):
+            d = min_distance_along(positions[b, j, 0] - xi, positions[b, j, 1] - yi,
+                                   displacements[b, j, 0] - ux, displacements[b, j, 1] - uy)
+            robot_robot[b, i, j] = robot_robot[b, j, i] = d < pair
+        for o in range(k):
+            d = min_distance_along(xi - obstacle_centres[b, o, 0], yi - obstacle_centres[b, o, 1], ux, uy)
+            robot_obstacle[b, i, o] = d < wall + obstacle_radii[b, o]
+        # the distance to a wall is linear along the segment: its minimum is at an end point
+        reach = max(abs(xi), abs(yi), abs(xi + ux), abs(yi + uy))
+        robot_wall[b, i] = bound - reach < wall
+
+
+@njit(cache=True)
+def _swept_contacts(positions: np.ndarray, displacements: np.ndarray, obstacle_centres: np.ndarray,
+                    obstacle_radii: np.ndarray, robot_radius: float, margin: float, bound: float,
+                    robot_robot: np.ndarray, robot_obstacle: np.ndarray, robot_wall: np.ndarray) -> None:
+    for b in range(positions.shape[0]):
+        env_contacts(b, positions, displacements, obstacle_centres, obstacle_radii, robot_radius, margin, bound,
+                     robot_robot, robot_obstacle, robot_wall)
+
+
+def empty_contacts(batch: int, robots: int, obstacles: int) -> Contacts:
+    """All-False contact arrays for ``batch`` environments."""
+    return Contacts(np.zeros((batch, robots, robots), dtype=np.bool_), np.zeros((batch, robots, obstacles), dtype=np.bool_),
+                    np.zeros((batch, robots), dtype=np.bool_))
+
+
 def swept_contacts(positions: np.ndarray, displacements: np.ndarray, obstacle_centres: np.ndarray,
                    obstacle_radii: np.ndarray, robot_radius: float, margin: float, bound: float) -> Contacts:
     """Pairs whose surface gap drops below ``margin`` at any instant of the straight-line step.
@@ -72,8 +91,9 @@ def swept_contacts(positions: np.ndarray, displacements: np.ndarray, obstacle_ce
     ``(B, K)``. Robot pairs collide below ``2R + margin``, robot/obstacle below ``R + r + margin``,
     robot/wall when the centre comes within ``R + margin`` of the boundary.
     """
-    robot_robot = robot_pair_distance(positions, displacements) < 2.0 * robot_radius + margin
-    robot_obstacle = (robot_obstacle_distance(positions, displacements, obstacle_centres)
-                      < robot_radius + margin + obstacle_radii[:, None, :])
-    robot_wall = wall_clearance(positions, displacements, bound) < robot_radius + margin
-    return Contacts(robot_robot, robot_obstacle, robot_wall)
+    b, n, _ = positions.shape
+    contacts = empty_contacts(b, n, obstacle_centres.shape[1])
+    _swept_contacts(np.ascontiguousarray(positions, dtype=np.float64), np.ascontiguousarray(displacements, dtype=np.float64),
+                    np.ascontiguousarray(obstacle_centres, dtype=np.float64), np.ascontiguousarray(obstacle_radii, dtype=np.float64),
+                    float(robot_radius), float(margin), float(bound), *contacts)
+    return contacts

@@ -28,8 +28,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
-from envs.collision import Contacts, swept_contacts
+from envs.collision import Contacts, empty_contacts, env_contacts, swept_contacts
 from envs.config import WorldConfig
 from planners.velocity_obstacle import disk_and_wall_obstacles, min_projection, sigmoid_projection
 
@@ -96,20 +97,43 @@ class SafetyLayer:
         Returns the velocities, which robots were braked ``(B, N)``, and the swept contacts of the
         returned velocities (checked, not assumed: all False unless the start state was in contact).
         """
-        velocity = velocity.copy()
-        braked = np.zeros(positions.shape[:2], dtype=bool)
-        contacts = self.contacts(positions, velocity, obstacle_centres, obstacle_radii)
-        current, rows = contacts, np.arange(positions.shape[0])
-        for _ in range(positions.shape[1] + 1):
-            offenders = current.per_robot() & (velocity[rows] != 0.0).any(axis=-1)
-            hit = offenders.any(axis=1)
-            if not hit.any():
-                break
-            rows, offenders = rows[hit], offenders[hit]
-            stop_env, stop_robot = np.nonzero(offenders)
-            velocity[rows[stop_env], stop_robot] = 0.0
-            braked[rows[stop_env], stop_robot] = True
-            current = self.contacts(positions[rows], velocity[rows], obstacle_centres[rows], obstacle_radii[rows])
-            for whole, part in zip(contacts, current):
-                whole[rows] = part
+        c = self.config
+        b, n, _ = positions.shape
+        velocity = np.array(velocity, dtype=np.float64, order="C")
+        displacements = velocity * c.dt
+        braked = np.zeros((b, n), dtype=np.bool_)
+        contacts = empty_contacts(b, n, obstacle_centres.shape[1])
+        _brake_conflicts(np.ascontiguousarray(positions, dtype=np.float64), velocity, displacements,
+                         np.ascontiguousarray(obstacle_centres, dtype=np.float64),
+                         np.ascontiguousarray(obstacle_radii, dtype=np.float64), c.robot_radius,
+                         c.collision_margin, c.bound, braked, *contacts)
         return velocity, braked, contacts
+
+
+@njit(cache=True)
+def _brake_conflicts(positions: np.ndarray, velocity: np.ndarray, displacements: np.ndarray,
+                     obstacle_centres: np.ndarray, obstacle_radii: np.ndarray, robot_radius: float, margin: float,
+                     bound: float, braked: np.ndarray, robot_robot: np.ndarray, robot_obstacle: np.ndarray,
+                     robot_wall: np.ndarray) -> None:
+    """Per environment: check the joint step, stop every moving robot in a conflict, repeat (N + 1 checks)."""
+    n, k = positions.shape[1], obstacle_centres.shape[1]
+    for b in range(positions.shape[0]):
+        for _ in range(n + 1):
+            env_contacts(b, positions, displacements, obstacle_centres, obstacle_radii, robot_radius, margin, bound,
+                         robot_robot, robot_obstacle, robot_wall)
+            stopped = False
+            for i in range(n):
+                if displacements[b, i, 0] == 0.0 and displacements[b, i, 1] == 0.0:
+                    continue
+                involved = robot_wall[b, i]
+                for j in range(n):
+                    involved = involved or robot_robot[b, i, j]
+                for o in range(k):
+                    involved = involved or robot_obstacle[b, i, o]
+                if involved:
+                    displacements[b, i, 0] = displacements[b, i, 1] = 0.0
+                    velocity[b, i, 0] = velocity[b, i, 1] = 0.0
+                    braked[b, i] = True
+                    stopped = True
+            if not stopped:
+                break

@@ -20,14 +20,9 @@ from envs.collision import Contacts
 from envs.config import WorldConfig
 from envs.dynamics import make_dynamics
 from envs.noise import derive_keys, splitmix64, standard_normal
+from envs.observation import TaskTerms, observation_size, observe
 from envs.safety import SafetyLayer
 from envs.scenario import Scenario, sample_scenarios
-
-OWN_FEATURES = 7  # x, y, cos(theta), sin(theta), vx, vy, omega
-GOAL_FEATURES = 4  # dx, dy, cos(theta_g - theta), sin(theta_g - theta)
-ROBOT_FEATURES = 5  # dx, dy, dvx, dvy, sensed
-OBSTACLE_FEATURES = 4  # dx, dy, radius, sensed
-
 
 @dataclass(frozen=True)
 class StepResult:
@@ -62,10 +57,9 @@ class World:
         self.dynamics = make_dynamics(self.config)
         self.safety = SafetyLayer(self.config)
         n, k = self.config.robots, self.config.obstacles
-        self.obs_dim = OWN_FEATURES + GOAL_FEATURES * n + ROBOT_FEATURES * (n - 1) + OBSTACLE_FEATURES * k
+        self.obs_dim = observation_size(n, k)
         self.state_dim = 7 * n + 4 * n + 3 * k
         self.action_dim = self.dynamics.action_dim
-        self._others = np.array([[j for j in range(n) if j != i] for i in range(n)], dtype=np.intp).reshape(n, n - 1)
         b = self.num_envs
         self.positions = np.zeros((b, n, 2))
         self.headings = np.zeros((b, n))
@@ -76,10 +70,9 @@ class World:
         self.obstacle_radii = np.zeros((b, k))
         self.steps = np.zeros(b, dtype=np.int64)
         self.noise_keys = np.zeros(b, dtype=np.uint64)
-        self._noise_table = np.zeros((b, self.config.episode_length, n, self.action_dim))
-        self._env_index = np.arange(b)
         self._contacts: Contacts | None = None
-        self._task_cache: tuple[np.ndarray, ...] | None = None
+        self._observations = np.zeros((b, n, self.obs_dim), dtype=np.float32)
+        self._terms: TaskTerms | None = None
         self._rng = np.random.default_rng(seed)
         self._needs_reset = True
 
@@ -116,19 +109,12 @@ class World:
         self.obstacle_radii[ids] = scenarios.obstacle_radii
         self.steps[ids] = 0
         self.noise_keys[ids] = np.asarray(noise_keys, dtype=np.uint64).reshape(ids.size)
-        # One episode's actuator noise drawn at once: row t is standard_normal(key, t), see envs/noise.py.
-        # Chunks of environments bound the temporary memory of the hashing.
-        steps = np.arange(self.config.episode_length)
-        for chunk in np.array_split(ids, max(1, ids.size // 64)):
-            table = standard_normal(np.repeat(self.noise_keys[chunk], steps.size), np.tile(steps, chunk.size),
-                                    self._noise_table.shape[2:])
-            self._noise_table[chunk] = table.reshape((chunk.size,) + self._noise_table.shape[1:])
         if self._contacts is not None:
             for array in self._contacts:
                 array[ids] = False
         self._needs_reset = False
-        self._task_cache = None
-        return self.observations()
+        self.refresh()
+        return self._observations
 
     # --- step ----------------------------------------------------------------------------------
     def step(self, actions: np.ndarray) -> StepResult:
@@ -140,10 +126,7 @@ class World:
             raise RuntimeError("World.step called before reset()")
         c = self.config
         actions = self._validated(actions)
-        noise = self._noise_table[self._env_index, np.minimum(self.steps, c.episode_length - 1)]
-        beyond = self.steps >= c.episode_length
-        if beyond.any():  # stepping past the episode length: draw directly (same stream)
-            noise[beyond] = standard_normal(self.noise_keys[beyond], self.steps[beyond], noise.shape[1:])
+        noise = standard_normal(self.noise_keys, self.steps, (c.robots, self.action_dim))
         command = self.dynamics.command(self.headings, self.angular_velocities, actions, noise)
         safe = self.safety.apply(self.positions, self.velocities, command.velocity, command.direction,
                                  self.obstacle_centres, self.obstacle_radii)
@@ -162,11 +145,11 @@ class World:
         self.angular_velocities = command.angular_velocity
         self.steps += 1
 
-        self._task_cache = None
-        success = self.success()
+        self.refresh()
+        success = self._terms.success
         rewards = self.rewards(safe.projected, new_contacts, success)
         truncated = (self.steps >= c.episode_length) & ~success
-        return StepResult(self.observations(), rewards, success.copy(), truncated, new_contacts,
+        return StepResult(self._observations, rewards, success.copy(), truncated, new_contacts,
                           contacts.count(), safe.projected, safe.braked, success)
 
     def _validated(self, actions: Any) -> np.ndarray:
@@ -182,100 +165,44 @@ class World:
         return np.clip(array, -1.0, 1.0)
 
     # --- task quantities -------------------------------------------------------------------------
-    def _task_terms(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Robot-to-goal offsets ``(B, N, N, 2)``, distances ``(B, N, N)``, and cos/sin of the goal
-        heading relative to the robot's ``(B, N, N)``; computed once per state."""
-        if self._task_cache is None:
-            offsets = self.goals[:, None, :, :2] - self.positions[:, :, None, :]
-            distances = np.sqrt(np.einsum("bijk,bijk->bij", offsets, offsets))
-            cos_r, sin_r = np.cos(self.headings)[:, :, None], np.sin(self.headings)[:, :, None]
-            cos_g, sin_g = np.cos(self.goals[:, None, :, 2]), np.sin(self.goals[:, None, :, 2])
-            self._task_cache = (offsets, distances, cos_g * cos_r + sin_g * sin_r, sin_g * cos_r - cos_g * sin_r)
-        return self._task_cache
+    def refresh(self) -> None:
+        """Recompute observations and task terms from the state arrays (after reset/step, or after a
+        caller edited the state arrays directly)."""
+        c = self.config
+        self._observations, self._terms = observe(self.positions, self.headings, self.velocities,
+                                                  self.angular_velocities, self.goals, self.obstacle_centres,
+                                                  self.obstacle_radii, c.robot_radius, c.sensing_radius,
+                                                  c.coverage_threshold)
 
     def goal_distances(self) -> np.ndarray:
         """Euclidean distance of robot i to goal j, ``(B, N, N)`` (m)."""
-        return self._task_terms()[1]
+        return self._terms.distances
 
     def heading_distances(self) -> np.ndarray:
         """Cosine distance ``1 - cos(theta_i - theta_j)`` of robot i to goal j, ``(B, N, N)``."""
-        return 1.0 - self._task_terms()[2]
+        return 1.0 - self._terms.heading_cosines
 
     def coverage(self) -> np.ndarray:
         """The paper's phi: robot i covers goal j, ``(B, N, N)`` bool."""
-        return self.goal_distances() + self.heading_distances() <= self.config.coverage_threshold
+        return self._terms.coverage
 
     def success(self) -> np.ndarray:
         """``phi^T phi = I``: every goal covered by exactly one robot, no robot covering two, ``(B,)``."""
-        phi = self.coverage()
-        return (phi.sum(axis=1) == 1).all(axis=1) & (phi.sum(axis=2) <= 1).all(axis=1)
+        return self._terms.success
 
     def rewards(self, projected: np.ndarray, new_contacts: np.ndarray, success: np.ndarray) -> np.ndarray:
         """Global reward per environment ``(B,)`` (see ``RewardConfig``)."""
         w = self.config.reward
-        distance = self.goal_distances()  # (B, robots, goals)
-        nearest = distance.argmin(axis=1)  # (B, goals)
-        r_distance = -distance.min(axis=1).max(axis=1)
-        heading = np.take_along_axis(self.heading_distances(), nearest[:, None, :], axis=1)[:, 0]
-        r_heading = -heading.max(axis=1)
-        r_projection = -projected.sum(axis=1)
-        reward = w.distance_weight * r_distance + w.heading_weight * r_heading + w.projection_weight * r_projection
+        reward = (w.distance_weight * self._terms.distance_term + w.heading_weight * self._terms.heading_term
+                  - w.projection_weight * projected.sum(axis=1))
         if w.sparse:
             reward = reward + w.success_bonus * success - w.collision_penalty * (new_contacts > 0)
         return reward
 
-    # --- observations --------------------------------------------------------------------------
     def observations(self) -> np.ndarray:
-        """Per-robot observations ``(B, N, obs_dim)`` float32 (layout in the class docstring)."""
-        c = self.config
-        b, n = self.num_envs, c.robots
-        out = np.empty((b, n, self.obs_dim), dtype=np.float32)
-        out[..., 0:2] = self.positions
-        out[..., 2] = np.cos(self.headings)
-        out[..., 3] = np.sin(self.headings)
-        out[..., 4:6] = self.velocities
-        out[..., 6] = self.angular_velocities
-        offsets, _, cos_rel, sin_rel = self._task_terms()
-        goals = np.empty((b, n, n, GOAL_FEATURES))
-        goals[..., 0:2] = offsets
-        goals[..., 2] = cos_rel
-        goals[..., 3] = sin_rel
-        out[..., OWN_FEATURES:OWN_FEATURES + GOAL_FEATURES * n] = goals.reshape(b, n, -1)
-        start = OWN_FEATURES + GOAL_FEATURES * n
-        if n > 1:
-            other_pos = self.positions[:, self._others]  # (B, N, N-1, 2)
-            rel = other_pos - self.positions[:, :, None, :]
-            dist = np.sqrt(np.einsum("bnmk,bnmk->bnm", rel, rel)) - c.robot_radius
-            rel_vel = self.velocities[:, self._others] - self.velocities[:, :, None, :]
-            width = ROBOT_FEATURES * (n - 1)
-            out[..., start:start + width] = self._slots(dist, (rel, rel_vel))
-            start += width
-        if c.obstacles:
-            rel = self.obstacle_centres[:, None, :, :] - self.positions[:, :, None, :]
-            radii = np.broadcast_to(self.obstacle_radii[:, None, :, None], rel.shape[:-1] + (1,))
-            dist = np.sqrt(np.einsum("bnmk,bnmk->bnm", rel, rel)) - radii[..., 0]
-            out[..., start:] = self._slots(dist, (rel, radii))
-        return out
-
-    def _slots(self, surface_distance: np.ndarray, features: tuple[np.ndarray, ...]) -> np.ndarray:
-        """Sensed entities nearest first, each ``(*features, sensed)``, as ``(B, N, M * F)``.
-
-        ``surface_distance`` ``(B, N, M)``; ``features`` arrays ``(B, N, M, f)`` that add up to ``F - 1``.
-        Unsensed slots are all zeros.
-        """
-        b, n, m = surface_distance.shape
-        sensed = surface_distance <= self.config.sensing_radius
-        order = np.argsort(np.where(sensed, surface_distance, np.inf), axis=-1, kind="stable")
-        flat = (order + np.arange(b * n, dtype=np.intp).reshape(b, n, 1) * m).reshape(-1)
-        slots = np.empty((b * n * m, sum(f.shape[-1] for f in features) + 1))
-        column = 0
-        for feature in features:
-            width = feature.shape[-1]
-            slots[:, column:column + width] = feature.reshape(b * n * m, width)[flat]
-            column += width
-        slots[:, column] = sensed.reshape(-1)[flat]
-        slots[:, :column] *= slots[:, column:column + 1]
-        return slots.reshape(b, n, -1)
+        """Per-robot observations ``(B, N, obs_dim)`` float32 of the current state (layout in
+        ``envs/observation.py``); the array is replaced, not modified, by the next step."""
+        return self._observations
 
     def global_state(self) -> np.ndarray:
         """Full state for centralised critics ``(B, state_dim)`` float32: robots' x, y, cos, sin, vx, vy,

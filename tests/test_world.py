@@ -162,7 +162,7 @@ def test_dynamics_registry_lists_both_models() -> None:
 def place(world: World, positions, headings) -> None:
     world.positions[0] = np.asarray(positions, dtype=float)
     world.headings[0] = np.asarray(headings, dtype=float)
-    world._task_cache = None
+    world.refresh()
 
 
 def test_coverage_needs_position_and_heading() -> None:
@@ -266,3 +266,21 @@ def test_bad_config_values_raise_naming_the_field() -> None:
             WorldConfig(**{field: value})
     with pytest.raises(TypeError, match="unknown world parameter"):
         WorldConfig().replace(speed=3)
+
+
+def test_observation_layout_on_a_hand_made_state() -> None:
+    world = World(WorldConfig(robots=3, obstacles=2), num_envs=1, seed=0)
+    world.reset(scenarios=one_scenario([[-0.5, 0], [-0.3, 0.0], [-0.5, 0.15]], [[0.5, 0.5, 0.0], [0.5, -0.5, 0.0], [0.0, 0.6, 0.0]],
+                                       [[-0.5, -0.3], [0.6, 0.0]]))
+    world.velocities[0] = [[0.1, 0.0], [0.0, 0.2], [0.0, 0.0]]
+    world.refresh()
+    obs = world.observations()[0, 0]
+    assert world.obs_dim == 7 + 4 * 3 + 5 * 2 + 4 * 2 == obs.size
+    np.testing.assert_allclose(obs[:7], [-0.5, 0, 1, 0, 0.1, 0, 0], atol=1e-7)
+    np.testing.assert_allclose(obs[7:11], [1.0, 0.5, 1.0, 0.0], atol=1e-7)  # goal 0 relative
+    # robots: robot 2 (surface 0.10 m) before robot 1 (0.15 m), both sensed
+    np.testing.assert_allclose(obs[19:24], [0.0, 0.15, -0.1, 0.0, 1.0], atol=1e-7)
+    np.testing.assert_allclose(obs[24:29], [0.2, 0.0, -0.1, 0.2, 1.0], atol=1e-7)
+    # obstacles: the near one (surface 0.18 m) sensed, the far one's slot is zeros
+    np.testing.assert_allclose(obs[29:33], [0.0, -0.3, 0.12, 1.0], atol=1e-7)
+    np.testing.assert_allclose(obs[33:37], 0.0)
