@@ -90,6 +90,26 @@ def greedy_unique(starts: np.ndarray, goals: np.ndarray, rng: np.random.Generato
     return assignment
 
 
+def greedy_resolved(starts: np.ndarray, goals: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """:func:`greedy_nearest` with its duplicates resolved (N <= M): where several robots picked the
+    same goal, the one nearest to it keeps it and the others take their nearest goal still free.
+
+    Robots are visited in increasing distance to their greedy pick (ties in random order with
+    ``rng``); each keeps its pick when free, else takes its nearest free goal. Without duplicates
+    the result equals ``greedy_nearest`` for the same ``rng`` state.
+    """
+    distances = _validated_cost(euclidean_cost(starts, goals))
+    picks = greedy_nearest(starts, goals, rng)
+    order = np.lexsort((rng.random(len(picks)), distances[np.arange(len(picks)), picks]))
+    free = np.ones(distances.shape[1], dtype=bool)
+    assignment = picks.copy()
+    for robot in order:
+        if not free[picks[robot]]:
+            assignment[robot] = _pick_nearest(distances[robot], free, rng)
+        free[assignment[robot]] = False
+    return assignment
+
+
 def min_sum(cost: np.ndarray) -> np.ndarray:
     """Assignment minimising the total cost (Hungarian method). Raises ValueError if infeasible."""
     return _assignment_or_raise(_validated_cost(cost))
@@ -162,6 +182,7 @@ def bottleneck(cost: np.ndarray) -> np.ndarray:
 ASSIGNMENTS: dict[str, AssignmentFn] = {
     "greedy_nearest": lambda starts, goals, cost, rng: greedy_nearest(starts, goals, rng),
     "greedy_unique": lambda starts, goals, cost, rng: greedy_unique(starts, goals, rng),
+    "greedy_resolved": lambda starts, goals, cost, rng: greedy_resolved(starts, goals, rng),
     "min_sum": lambda starts, goals, cost, rng: min_sum(cost),
     "min_sum_squared": lambda starts, goals, cost, rng: min_sum_squared(starts, goals),
     "bottleneck": lambda starts, goals, cost, rng: bottleneck(cost),

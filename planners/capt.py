@@ -4,26 +4,37 @@ Goals are assigned by minimising the sum of squared distances, and every robot d
 line to its goal with one shared time scaling, so all robots arrive together after
 ``longest distance / max_speed``. When starts and goals are each pairwise more than
 2 * sqrt(2) * R apart, no two robots come closer than 2R.
+
+:class:`CaptPolicy` (method "capt") executes these plans in the world; with obstacles it reports
+CAPT as not applicable.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial.distance import pdist
 
+from envs.config import WorldConfig
 from planners.assignment import min_sum_squared, positions_xy
-from planners.lattice import Workspace, WorldConfig
+from planners.lattice import Workspace
+from planners.tracking import TrackerConfig, TrajectoryTracker
 from planners.trajectory import PiecewiseLinearTrajectory
+from toolkit.policy import Policy, register_policy
+
+if TYPE_CHECKING:
+    from envs.world import World
 
 
 @dataclass(frozen=True)
 class CaptConfig:
     """CAPT settings."""
 
-    world: WorldConfig = WorldConfig()
-    """World constants; only the robot radius R matters for the separation condition."""
+    world: WorldConfig = field(default_factory=WorldConfig)
+    """World constants (``envs.config.WorldConfig``); only the robot radius R matters for the separation condition."""
     max_speed: float = 0.5
     """Speed (m/s) of the robot with the longest distance; the others move proportionally slower."""
 
@@ -86,3 +97,58 @@ def plan_capt(
         guaranteed_collision_free=separation_ok(start_xy, goal_xy, config.world.robot_radius),
         failure=None,
     )
+
+
+# --------------------------------------------------------------------------------------------------
+# The CAPT policy (method "capt").
+
+
+@register_policy
+class CaptPolicy(Policy):
+    """CAPT as a policy: plan once per episode, track the synchronized straight lines (``safety = "none"``).
+
+    Obstacle-free episodes get :func:`plan_capt` at ``speed_fraction`` of the world's max speed
+    (room for the tracker's position feedback) and are followed by
+    :class:`planners.tracking.TrajectoryTracker` (unicycles rotate first, then move). Episodes with
+    obstacles are not CAPT's problem: ``failures()`` reports "not applicable" and those robots
+    hold their starts. CAPT only promises ``2R`` between centres (when starts and goals are each
+    more than ``2 sqrt(2) R`` apart), not the world's ``2R + delta``, so contacts within the
+    collision margin are possible and are counted by the world.
+    """
+
+    name = "capt"
+    safety = "none"
+
+    def __init__(self, speed_fraction: float = 0.9, tracker: TrackerConfig = TrackerConfig()) -> None:
+        super().__init__()
+        if not 0.0 < speed_fraction <= 1.0:
+            raise ValueError(f"speed_fraction: must be in (0, 1], got {speed_fraction!r}")
+        self.speed_fraction = speed_fraction
+        self.tracker_config = tracker
+        self.plans: list[CaptPlan] = []
+        self._tracker: TrajectoryTracker | None = None
+
+    def reset(self, world: "World", seeds: np.ndarray) -> None:
+        super().reset(world, seeds)
+        config = CaptConfig(world=world.config, max_speed=self.speed_fraction * world.config.max_speed)
+        self.plans = []
+        final_headings = world.headings.copy()
+        for env in range(world.num_envs):
+            begin = time.perf_counter()
+            snapshot = world.snapshot(env)
+            plan = plan_capt(snapshot["positions"], snapshot["goals"], snapshot["obstacle_centres"],
+                             snapshot["obstacle_radii"], config)
+            self.planning_time_s[env] = time.perf_counter() - begin
+            self.plans.append(plan)
+            if plan.failure is None:
+                final_headings[env] = snapshot["goals"][plan.assignment, 2]
+        self._tracker = TrajectoryTracker(world, [plan.trajectories for plan in self.plans], final_headings,
+                                          self.tracker_config)
+
+    def failures(self) -> list[str | None]:
+        return [plan.failure for plan in self.plans]
+
+    def act(self, world: "World") -> np.ndarray:
+        if self._tracker is None:
+            raise RuntimeError("CaptPolicy.act called before reset()")
+        return self._tracker.act(world)

@@ -12,15 +12,16 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import ompl.base as ob
 import ompl.geometric as og
 import ompl.util as ou
 
+from envs.config import WorldConfig
 from planners.assignment import get_assignment, positions_xy
-from planners.lattice import Lattice, LatticeConfig, LatticeSearch, Workspace, WorldConfig, point_segment_distances
+from planners.lattice import Lattice, LatticeConfig, LatticeSearch, Workspace, point_segment_distances
 from planners.trajectory import PiecewiseLinearTrajectory, min_separation
 
 GAP_ASSIGNMENTS = ("bottleneck", "min_sum")
@@ -38,8 +39,8 @@ OMPL_PLANNERS: dict[str, Callable[[ob.SpaceInformation], ob.Planner]] = {
 class GapConfig:
     """GAP settings; defaults follow the paper (0.1 m lattice, bottleneck assignment)."""
 
-    world: WorldConfig = WorldConfig()
-    """World constants (bound, robot radius R, collision margin delta)."""
+    world: WorldConfig = field(default_factory=WorldConfig)
+    """World constants (``envs.config.WorldConfig``: bound, robot radius R, collision margin delta)."""
     lattice: LatticeConfig = LatticeConfig()
     """Lattice discretisation (resolution 0.1 m); used for the cost matrix by both back-ends."""
     assignment: str = "bottleneck"
@@ -53,6 +54,9 @@ class GapConfig:
     extra_clearance: float = 0.005
     """Clearance (m) added to 2R + delta for robot-robot safety; keep below the 0.02 m spacing
     scenarios leave between starts and goals, or waiting robots become unsafe by construction."""
+    obstacle_clearance: float = 0.0
+    """Clearance (m) added to R + delta around obstacles and walls for paths, starts and goals; keep
+    below the 0.02 m scenarios leave around starts and goals (``spawn_clearance``)."""
     max_speed: float = 0.5
     """Speed (m/s) at which every robot traverses its path."""
     offset_tolerance: float = 1e-3
@@ -66,13 +70,13 @@ class GapConfig:
             if getattr(self, name) not in valid:
                 raise ValueError(f"{name} must be one of {valid}, got {getattr(self, name)!r}")
         positive = ("ompl_time_limit", "max_speed", "offset_tolerance")
-        if not all(getattr(self, name) > 0.0 for name in positive) or self.extra_clearance < 0.0:
-            raise ValueError(f"{positive} must be positive and extra_clearance non-negative")
+        if not all(getattr(self, name) > 0.0 for name in positive) or min(self.extra_clearance, self.obstacle_clearance) < 0.0:
+            raise ValueError(f"{positive} must be positive and extra_clearance, obstacle_clearance non-negative")
 
     @property
     def safety_distance(self) -> float:
         """Required robot-robot centre distance (m): 2R + delta + extra clearance."""
-        return self.world.collision_distance + self.extra_clearance
+        return self.world.contact_distance + self.extra_clearance
 
 
 @dataclass(frozen=True, eq=False)
@@ -285,7 +289,7 @@ def plan_gap(
     """
     clock = time.perf_counter()
     start_xy, goal_xy = _validated_positions(starts, goals)
-    workspace = Workspace(obstacle_centres, obstacle_radii, config.world)
+    workspace = Workspace(obstacle_centres, obstacle_radii, config.world, config.obstacle_clearance)
     generator = np.random.default_rng(config.seed) if rng is None else rng
     search = Lattice(workspace, config.lattice).search(start_xy, goal_xy)
 

@@ -2,7 +2,9 @@
 
 The workspace is the square [-bound, bound]^2 with disk obstacles. A robot centre is *clear*
 when the robot disk keeps the collision margin from every obstacle and wall, i.e. its distance
-to obstacle k is >= R + r_k + delta and its distance to the boundary is >= R + delta.
+to obstacle k is >= R + r_k + delta and its distance to the boundary is >= R + delta, plus an
+optional extra ``clearance`` (m) that planners executed under actuator noise use as a buffer.
+World constants (bound, R, delta) come from :class:`envs.config.WorldConfig`.
 """
 
 from __future__ import annotations
@@ -13,24 +15,8 @@ import numpy as np
 import scipy.sparse
 from scipy.sparse.csgraph import dijkstra
 
+from envs.config import WorldConfig
 from planners.assignment import positions_xy
-
-
-@dataclass(frozen=True)
-class WorldConfig:
-    """Fixed world constants shared by the planners."""
-
-    bound: float = 1.0
-    """Half side of the square workspace [-bound, bound]^2 (m)."""
-    robot_radius: float = 0.05
-    """Robot disk radius R (m)."""
-    collision_margin: float = 0.01
-    """Collision margin delta (m): robots collide below 2R + delta, robot-obstacle below R + r + delta."""
-
-    @property
-    def collision_distance(self) -> float:
-        """Centre distance (m) below which two robots are in collision: 2R + delta."""
-        return 2.0 * self.robot_radius + self.collision_margin
 
 
 @dataclass(frozen=True)
@@ -61,10 +47,12 @@ class Workspace:
     Args:
         obstacle_centres: (K, 2) obstacle centres (m); K may be 0.
         obstacle_radii: (K,) obstacle radii (m).
-        world: world constants (bound, robot radius, margin).
+        world: world constants (``bound``, ``robot_radius``, ``collision_margin``).
+        clearance: extra distance (m) kept from obstacles and walls on top of R + delta (>= 0).
     """
 
-    def __init__(self, obstacle_centres: np.ndarray, obstacle_radii: np.ndarray, world: WorldConfig) -> None:
+    def __init__(self, obstacle_centres: np.ndarray, obstacle_radii: np.ndarray, world: WorldConfig,
+                 clearance: float = 0.0) -> None:
         centres = np.asarray(obstacle_centres, dtype=np.float64)
         centres = centres.reshape(0, 2) if centres.size == 0 else centres
         radii = np.asarray(obstacle_radii, dtype=np.float64).reshape(-1)
@@ -72,12 +60,15 @@ class Workspace:
             raise ValueError(f"need obstacle_centres (K, 2) and obstacle_radii (K,), got {centres.shape} and {radii.shape}")
         if not (np.all(np.isfinite(centres)) and np.all(np.isfinite(radii)) and np.all(radii >= 0.0)):
             raise ValueError("obstacle centres and radii must be finite, radii non-negative")
+        if not (np.isfinite(clearance) and clearance >= 0.0):
+            raise ValueError(f"clearance must be finite and >= 0, got {clearance!r}")
+        self.clearance = float(clearance)
         self.world = world
         self.obstacle_centres = centres
         self.obstacle_radii = radii
-        self.inflated_radii: np.ndarray = radii + world.robot_radius + world.collision_margin
-        """(K,) obstacle radii inflated by R + delta (m)."""
-        self.wall_limit: float = world.bound - world.robot_radius - world.collision_margin
+        self.inflated_radii: np.ndarray = radii + world.robot_radius + world.collision_margin + self.clearance
+        """(K,) obstacle radii inflated by R + delta + clearance (m)."""
+        self.wall_limit: float = world.bound - world.robot_radius - world.collision_margin - self.clearance
         """Largest clear |x| or |y| of a robot centre (m)."""
 
     def points_clear(self, points: np.ndarray, padding: float = 0.0) -> np.ndarray:

@@ -16,6 +16,7 @@ from planners.assignment import (
     euclidean_cost,
     get_assignment,
     greedy_nearest,
+    greedy_resolved,
     greedy_unique,
     min_sum,
     min_sum_squared,
@@ -152,11 +153,30 @@ def test_greedy_unique_is_injective_and_never_passes_over_a_free_goal() -> None:
             assert np.all(assigned_costs(distances, assignment) <= distances[:, never_taken].min(axis=1))
 
 
+def test_greedy_resolved_keeps_unshared_picks_and_gives_shared_goals_to_the_nearest() -> None:
+    starts = np.array([[0.0, 0.0], [0.2, 0.0], [0.9, 0.9]])
+    goals = np.array([[0.15, 0.0, 0.0], [-0.5, 0.0, 0.0], [1.0, 1.0, 0.0]])
+    assert greedy_nearest(starts, goals, np.random.default_rng(0)).tolist() == [0, 0, 2]
+    assert greedy_resolved(starts, goals, np.random.default_rng(0)).tolist() == [1, 0, 2]  # robot 1 is nearer goal 0
+    rng = np.random.default_rng(8)
+    for trial in range(200):
+        n_robots = int(rng.integers(1, 7))
+        starts = rng.uniform(-1.0, 1.0, size=(n_robots, 2))
+        goals = rng.uniform(-1.0, 1.0, size=(n_robots + int(rng.integers(0, 3)), 3))
+        picks = greedy_nearest(starts, goals, np.random.default_rng(trial))
+        assignment = greedy_resolved(starts, goals, np.random.default_rng(trial))
+        assert_injective(assignment, n_robots, len(goals))
+        if len(np.unique(picks)) == n_robots:
+            np.testing.assert_array_equal(assignment, picks)
+        assert set(picks.tolist()) <= set(assignment.tolist())  # every picked goal stays taken
+
+
 def test_registry_entries_share_one_signature() -> None:
     rng = np.random.default_rng(6)
     starts, goals = rng.uniform(-1, 1, size=(4, 2)), rng.uniform(-1, 1, size=(4, 3))
     cost = euclidean_cost(starts, goals)
-    assert set(ASSIGNMENTS) == {"greedy_nearest", "greedy_unique", "min_sum", "min_sum_squared", "bottleneck"}
+    assert set(ASSIGNMENTS) == {"greedy_nearest", "greedy_unique", "greedy_resolved", "min_sum", "min_sum_squared",
+                                "bottleneck"}
     for name in ASSIGNMENTS:
         assignment = get_assignment(name)(starts, goals, cost, rng)
         assert assignment.shape == (4,) and assignment.max() < 4

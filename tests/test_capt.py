@@ -86,3 +86,35 @@ def test_separation_condition_is_strict() -> None:
     assert separation_ok(loose, loose, ROBOT_RADIUS)
     plan = plan_capt(tight, loose, *NO_OBSTACLES)
     assert plan.failure is None and not plan.guaranteed_collision_free
+
+
+# --- the CAPT policy in the world -----------------------------------------------------------------
+
+
+def test_capt_policy_tracks_synchronized_lines_in_obstacle_free_worlds() -> None:
+    from planners.capt import CaptPolicy
+    from tests.test_rvo import make_world, run_episodes
+    from toolkit.policy import make_policy
+
+    for dynamics in ("holonomic", "unicycle"):
+        world = make_world(24, seed=21, robots=3, obstacles=0, dynamics=dynamics)
+        policy = make_policy("capt")
+        assert isinstance(policy, CaptPolicy) and policy.safety == "none"
+        outcome = run_episodes(world, policy, np.arange(24), audit_envs=4)
+        assert policy.failures() == [None] * 24
+        assert outcome["success"].all()
+        assert outcome["collisions"].sum() == outcome["audited"] == 0  # these scenes; CAPT only promises 2R
+
+
+def test_capt_policy_reports_obstacles_as_not_applicable_and_holds() -> None:
+    from tests.test_rvo import make_world
+    from toolkit.policy import make_policy
+
+    world = make_world(3, seed=22, robots=3, obstacles=2)
+    policy = make_policy("capt")
+    policy.reset(world, np.arange(3))
+    assert all("not applicable" in failure for failure in policy.failures())
+    start = world.positions.copy()
+    for _ in range(20):
+        world.step(policy.act(world))
+    assert np.abs(world.positions - start).max() < 0.005

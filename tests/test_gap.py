@@ -17,7 +17,8 @@ from planners.gap import (
     precedence_constraints,
     random_priority_order,
 )
-from planners.lattice import Lattice, LatticeConfig, Workspace, WorldConfig
+from envs.config import WorldConfig
+from planners.lattice import Lattice, LatticeConfig, Workspace
 from planners.trajectory import PiecewiseLinearTrajectory, min_separation, positions_at
 
 WORLD = WorldConfig()
@@ -172,6 +173,30 @@ def test_lattice_reports_unreachable_with_reason() -> None:
         search.path(1, 0)
     blocked = lattice.search(np.array([[0.5 + 0.25, 0.5]]), np.array([[0.0, 0.0, 0.0]]))
     assert "in collision" in blocked.unreachable_reason(0, 0)
+
+
+def test_planners_share_the_world_config() -> None:
+    import planners.lattice
+
+    assert not hasattr(planners.lattice, "WorldConfig") or planners.lattice.WorldConfig is WorldConfig
+    world = WorldConfig(robot_radius=0.04, collision_margin=0.02, bound=0.8)
+    assert GapConfig(world=world).safety_distance == pytest.approx(world.contact_distance + GapConfig().extra_clearance)
+    workspace = Workspace(np.array([[0.0, 0.0]]), np.array([0.1]), world, clearance=0.01)
+    np.testing.assert_allclose(workspace.inflated_radii, [0.1 + 0.04 + 0.02 + 0.01])
+    assert workspace.wall_limit == pytest.approx(0.8 - 0.04 - 0.02 - 0.01)
+    with pytest.raises(ValueError, match="clearance"):
+        Workspace(np.zeros((0, 2)), np.zeros(0), world, clearance=-0.1)
+
+
+def test_obstacle_clearance_keeps_paths_further_away() -> None:
+    centres, radii = np.array([[0.0, 0.02]]), np.array([0.12])
+    starts, goals = np.array([[-0.6, 0.0]]), np.array([[0.6, 0.0, 0.0]])
+    for clearance in (0.0, 0.015):
+        plan = plan_gap(starts, goals, centres, radii, GapConfig(obstacle_clearance=clearance), np.random.default_rng(0))
+        assert plan.success
+        points = dense_path_points(plan.trajectories[0].waypoints)
+        gap = (np.linalg.norm(points - centres[0], axis=1) - radii[0]).min()
+        assert gap >= R + DELTA + clearance - 1e-9
 
 
 def test_lattice_resolution_is_configurable() -> None:

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any, Callable, ClassVar, TypeVar
 import numpy as np
 
 if TYPE_CHECKING:
+    from envs.config import WorldConfig
     from envs.world import World
 
 
@@ -40,6 +41,11 @@ class Policy:
     def act(self, world: "World") -> np.ndarray:
         """Actions ``(B, N, action_dim)`` in [-1, 1] for the world's current state."""
         raise NotImplementedError
+
+    @classmethod
+    def not_applicable(cls, config: "WorldConfig") -> str | None:
+        """Why the method cannot run on worlds of ``config`` (``None`` when it can)."""
+        return None
 
     def failures(self) -> list[str | None]:
         """Per-episode planning failure reasons (``None`` = no failure); planners override."""
@@ -70,14 +76,18 @@ def register_policy(cls: T) -> T:
     return cls
 
 
-def make_policy(name: str, **kwargs: Any) -> Policy:
-    """Build the method registered as ``name`` (importing the modules that register methods)."""
+def policy_class(name: str) -> type[Policy]:
+    """The class registered as ``name`` (importing the modules that register methods)."""
     _import_methods()
     try:
-        factory = POLICIES[name]
+        return POLICIES[name]  # type: ignore[return-value]
     except KeyError:
         raise ValueError(f"unknown method {name!r}; valid: {sorted(POLICIES)}") from None
-    return factory(**kwargs)
+
+
+def make_policy(name: str, **kwargs: Any) -> Policy:
+    """Build the method registered as ``name``."""
+    return policy_class(name)(**kwargs)
 
 
 def available_policies() -> list[str]:
