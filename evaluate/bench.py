@@ -10,7 +10,10 @@ JSON shape (stable across versions; sections add keys)::
      "batched_B1024": {same shape}, "safety_us_per_robot_step": {"N3_K3": {"sigmoid": US, "min": US}, ...},
      "peak_rss_mb_B1024": MB, "peers": {"mpe2_simple_spread_N3": STEPS_PER_S,
      "vmas_navigation_N3_B1024": STEPS_PER_S}, "ratios": {"single_min_vs_mpe2": X,
-     "batched_none_vs_vmas": X, "batched_min_vs_vmas": X}}
+     "batched_none_vs_vmas": X, "batched_min_vs_vmas": X, "orca_B1024_time_vs_rvo2_N3": X, ...},
+     "orca_us_per_robot_step": {"N3": {"B1": US, "B1024": US}, "N5": ..., "N10": ...},
+     "gap_planning_ms": {"lattice": {"N3": MS, "N5": ..., "N10": ...}, "ompl": {...}},
+     "rvo2_us_per_agent_step": {"N3": US, ...}}   (the last one with --peers)
 """
 
 from __future__ import annotations
@@ -153,23 +156,58 @@ def peers(seconds: float) -> dict[str, float]:
     return result
 
 
+PLANNER_SIZES = (3, 5, 10)
+
+
+def orca(seconds: float) -> dict[str, dict[str, float]]:
+    """ORCA microseconds per robot-step at N = 3, 5, 10 for B = 1 and B = 1024 (obstacle-free scenes)."""
+    from planners.bench_planners import orca_us_per_robot_step
+
+    return {f"N{n}": {f"B{b}": orca_us_per_robot_step(n, b, seconds) for b in (1, BATCH)} for n in PLANNER_SIZES}
+
+
+def gap(seconds: float) -> dict[str, dict[str, float]]:
+    """Median GAP planning milliseconds at N = 3, 5, 10 (3 obstacles) for each path back-end."""
+    from planners.bench_planners import gap_planning_ms
+
+    repeats = max(5, int(10 * seconds))
+    return {backend: {f"N{n}": gap_planning_ms(n, backend, repeats) for n in PLANNER_SIZES}
+            for backend in ("lattice", "ompl")}
+
+
+def rvo2_peer(seconds: float) -> dict[str, float]:
+    """RVO2 (pyrvo) microseconds per agent-step on the same scenes as ``orca``."""
+    from planners.bench_planners import rvo2_us_per_agent_step
+
+    return {f"N{n}": rvo2_us_per_agent_step(n, seconds) for n in PLANNER_SIZES}
+
+
 SECTIONS: dict[str, Callable[[float], Any]] = {
     "single_env": single_env,
     "batched_B1024": batched,
     "safety_us_per_robot_step": safety_layer,
     "peak_rss_mb_B1024": peak_rss_mb,
+    "orca_us_per_robot_step": orca,
+    "gap_planning_ms": gap,
 }
-PEER_SECTIONS: dict[str, Callable[[float], Any]] = {"peers": peers}
+PEER_SECTIONS: dict[str, Callable[[float], Any]] = {"peers": peers, "rvo2_us_per_agent_step": rvo2_peer}
 
 
 def ratios(results: dict[str, Any]) -> dict[str, float]:
-    """The target ratios (ours / peer) from results that include ``peers``."""
-    p = results["peers"]
-    return {
-        "single_min_vs_mpe2": results["single_env"]["N3_K3"]["min"] / p["mpe2_simple_spread_N3"],
-        "batched_none_vs_vmas": results["batched_B1024"]["N3_K3"]["none"] / p["vmas_navigation_N3_B1024"],
-        "batched_min_vs_vmas": results["batched_B1024"]["N3_K3"]["min"] / p["vmas_navigation_N3_B1024"],
-    }
+    """The target ratios from whatever sections ran: throughput ours / peer, ORCA time ours / RVO2."""
+    out: dict[str, float] = {}
+    p = results.get("peers", {})
+    if p and "single_env" in results:
+        out["single_min_vs_mpe2"] = results["single_env"]["N3_K3"]["min"] / p["mpe2_simple_spread_N3"]
+    if p and "batched_B1024" in results:
+        vmas_rate = p["vmas_navigation_N3_B1024"]
+        out["batched_none_vs_vmas"] = results["batched_B1024"]["N3_K3"]["none"] / vmas_rate
+        out["batched_min_vs_vmas"] = results["batched_B1024"]["N3_K3"]["min"] / vmas_rate
+    if "rvo2_us_per_agent_step" in results and "orca_us_per_robot_step" in results:
+        for n in PLANNER_SIZES:
+            out[f"orca_B1024_time_vs_rvo2_N{n}"] = (results["orca_us_per_robot_step"][f"N{n}"][f"B{BATCH}"]
+                                                   / results["rvo2_us_per_agent_step"][f"N{n}"])
+    return out
 
 
 def _print_table(results: dict[str, Any]) -> None:
@@ -213,7 +251,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     results: dict[str, Any] = {}
     for name, section in tqdm(sections.items(), desc="bench", unit="section"):
         results[name] = section(args.seconds)
-    if args.peers and {"single_env", "batched_B1024"} <= set(results):
+    if args.peers:
         results["ratios"] = ratios(results)
     _print_table(results)
     if args.json:
