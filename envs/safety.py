@@ -32,7 +32,7 @@ from numba import njit
 
 from envs.collision import Contacts, empty_contacts, env_contacts, swept_contacts
 from envs.config import WorldConfig
-from planners.velocity_obstacle import disk_and_wall_obstacles, min_projection, sigmoid_projection
+from planners.velocity_obstacle import project_world
 
 
 @dataclass(frozen=True)
@@ -65,23 +65,14 @@ class SafetyLayer:
         if c.safety == "none":
             no = np.zeros((b, n), dtype=bool)
             return SafetyResult(commanded, no, no, self.contacts(positions, commanded, obstacle_centres, obstacle_radii))
-        vo_config = c.velocity_obstacle
-        obstacles = disk_and_wall_obstacles(positions, current_velocities, obstacle_centres, obstacle_radii,
-                                            c.robot_radius, c.collision_margin, c.bound, c.sensing_radius,
-                                            vo_config.time_horizon)
-        flat = commanded.reshape(b * n, 2)
-        flat_direction = None if direction is None else direction.reshape(b * n, 2)
-        if c.safety == "min":
-            result = min_projection(obstacles, flat, c.max_speed, direction=flat_direction,
-                                    tolerance=vo_config.tolerance)
-        else:
-            result = sigmoid_projection(obstacles, flat, c.max_speed, vo_config.sigmoid_sharpness,
-                                        tolerance=vo_config.tolerance)
-        velocity = result.velocity.reshape(b, n, 2)
-        if direction is not None and c.safety == "sigmoid":  # back onto the feasible line
-            velocity = np.einsum("bni,bni->bn", velocity, direction)[..., None] * direction
-        velocity, braked, contacts = self.brake_conflicts(positions, velocity, obstacle_centres, obstacle_radii)
-        return SafetyResult(velocity, result.projected.reshape(b, n), braked, contacts)
+        # VOs built per robot inside the kernel and projected; the sigmoid output of non-holonomic
+        # robots is moved back onto their feasible line (v . d) d there as well.
+        result = project_world(positions, current_velocities, commanded, direction, obstacle_centres, obstacle_radii,
+                               c.robot_radius, c.collision_margin, c.bound, c.sensing_radius, c.velocity_obstacle,
+                               c.max_speed, c.safety)
+        velocity, braked, contacts = self.brake_conflicts(positions, result.velocity, obstacle_centres,
+                                                          obstacle_radii)
+        return SafetyResult(velocity, result.projected, braked, contacts)
 
     def contacts(self, positions: np.ndarray, velocity: np.ndarray, obstacle_centres: np.ndarray,
                  obstacle_radii: np.ndarray) -> Contacts:

@@ -40,21 +40,35 @@ Projections
 is closed and bounded by pieces of *primitives*: leg lines, cut circles, wall and half-plane lines
 and the speed circle. Its point nearest to an unsafe input is therefore the foot of the input on
 one primitive or an intersection of two, so the projection enumerates those candidates, keeps the
-feasible ones and picks the nearest. To stay fast it works in stages on the rows that need it:
+feasible ones and picks the nearest. To stay fast it works in two stages on the rows that need it:
 cheap candidates first (the exit point of each violated VO), certified optimal when they reach a
-lower bound on the distance, and the full enumeration only over primitives that can still hold
-the optimum. ``sigmoid_projection`` is the paper's smooth alternative (Eq. sigmoidprojection),
-used during training; it is neither exact nor always safe.
+lower bound on the distance (the deepest violation, and the excess speed), then the full
+enumeration over the primitives that can still hold a nearer point. Candidates no nearer than the
+best so far are discarded before their (costlier) membership test. ``sigmoid_projection`` is the
+paper's smooth alternative (Eq. sigmoidprojection), used during training; it is neither exact nor
+always safe.
+
+Implementation
+--------------
+The geometry is written once, as numba kernels (``@njit(cache=True)``) that loop over rows in
+machine code: scalar helpers for one cone or wall slot (frame, depth, escape, slot rules of the
+env builder), per-row functions that work on a small scratch copy of the row's *valid* slots
+(``_put_cone`` layout: apex, axis, sin/cos of the half-angle, cut-circle distance and radius), and
+row-loop kernels. The public functions validate their inputs, allocate the outputs and call a
+kernel; one code path serves R = 3 and R = 4,096. ``project_world`` is the env's fused entry point:
+it fills each robot's scratch straight from the world state with the builder's slot rules, so the
+env never materialises a ``VelocityObstacles`` batch, and it gives the same bits as
+``disk_and_wall_obstacles`` followed by ``min_projection`` / ``sigmoid_projection``.
 """
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass, fields
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 # Relative slack for comparing projection distances: a candidate this close to the lower bound is
 # optimal, and primitives this far beyond the best distance so far are still enumerated.
@@ -62,6 +76,21 @@ _OPTIMALITY_SLACK = 1e-12
 # |sin| of the angle below which two lines count as parallel, and relative slack that lets grazing
 # (tangent) line/circle and circle/circle intersections through.
 _DEGENERACY_SLACK = 1e-12
+
+# Projection modes of the kernels.
+_MIN, _SIGMOID = 0, 1
+_MODES = {"min": _MIN, "sigmoid": _SIGMOID}
+
+# Numba decorators. All use numpy's error model (float division by zero gives inf/nan as in numpy,
+# unchecked). ``_kernel``: row-loop entry points called from Python (they may allocate). ``_helper``:
+# everything they call; none allocates, so it is compiled without the runtime's reference counting
+# (``_nrt=False``, numba's documented register_jitable idiom "disable runtime allocation"):
+# otherwise every call of a helper that reads several arrays in a loop pays atomic increfs and
+# decrefs, 3-4x the cost of the geometry itself. ``_inlined``: the thin per-row loaders and the mode
+# dispatch, called once per row with many array arguments, inlined into the two row loops.
+_kernel = njit(cache=True, error_model="numpy")
+_helper = njit(cache=True, error_model="numpy", _nrt=False)
+_inlined = njit(cache=True, error_model="numpy", _nrt=False, inline="always")
 
 
 @dataclass(frozen=True)
@@ -94,9 +123,9 @@ class VelocityObstacles:
 
     def __post_init__(self) -> None:
         for name in ("apex", "rel_pos", "radius", "wall_normal", "wall_gap"):
-            object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=np.float64))
+            object.__setattr__(self, name, np.ascontiguousarray(getattr(self, name), dtype=np.float64))
         for name in ("valid", "wall_valid"):
-            object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=bool))
+            object.__setattr__(self, name, np.ascontiguousarray(getattr(self, name), dtype=bool))
         for name in ("radius", "wall_gap"):
             if getattr(self, name).ndim != 2:
                 raise ValueError(f"{name}: expected shape (R, slots), got {getattr(self, name).shape}")
@@ -140,6 +169,11 @@ class VelocityObstacles:
                                  self.wall_normal[rows], self.wall_gap[rows], self.wall_valid[rows],
                                  self.time_horizon)
 
+    def _kernel_args(self) -> tuple:
+        """The arrays (C-contiguous, checked dtypes) and horizon, in the kernels' argument order."""
+        return (self.apex, self.rel_pos, self.radius, self.valid, self.wall_normal, self.wall_gap, self.wall_valid,
+                float(self.time_horizon))
+
 
 class ProjectionResult(NamedTuple):
     """Output of a projection onto the safe set."""
@@ -151,249 +185,665 @@ class ProjectionResult(NamedTuple):
 
 
 # --------------------------------------------------------------------------------------------------
-# Cone frame: per-slot quantities shared by every computation.
+# Scalar geometry of one slot.
 
 
-class _DiskFrame(NamedTuple):
-    """Per-cone constants in the frame of the cone axis (arrays of one common shape ``S``)."""
+@_helper
+def _frame(px: float, py: float, radius: float, time_horizon: float) -> tuple:
+    """Cone constants of relative position ``(px, py)`` m and combined radius m.
 
-    axis: np.ndarray  # (*S, 2) unit vector along p (+x where p = 0)
-    sin_half: np.ndarray  # (*S,) sin(alpha) = r / |p|
-    cos_half: np.ndarray  # (*S,) cos(alpha), 0 when overlapping
-    cut_distance: np.ndarray  # (*S,) |p| / tau, m/s: distance from the apex to the cut-circle centre
-    cut_radius: np.ndarray  # (*S,) r / tau, m/s
-    overlapping: np.ndarray  # (*S,) bool, |p| <= r: half-plane VO
-
-
-def _length(vectors: np.ndarray) -> np.ndarray:
-    """Euclidean length of 2-vectors ``(..., 2)`` -> ``(...)``."""
-    return np.sqrt(vectors[..., 0] ** 2 + vectors[..., 1] ** 2)
-
-
-def _disk_frame(rel_pos: np.ndarray, radius: np.ndarray, time_horizon: float) -> _DiskFrame:
-    """Cone constants for relative positions ``(*S, 2)`` m and combined radii ``(*S,)`` m."""
-    distance = _length(rel_pos)
-    coincident = distance == 0
-    safe_distance = np.where(coincident, 1.0, distance)
-    axis = rel_pos / safe_distance[..., None]
-    if coincident.any():
-        axis[coincident] = (1.0, 0.0)
-    overlapping = distance <= radius
-    sin_half = np.where(overlapping, 1.0, np.maximum(radius / safe_distance, 0.0))
-    cos_half = np.sqrt(1.0 - sin_half * sin_half)
-    return _DiskFrame(axis, sin_half, cos_half, distance / time_horizon, radius / time_horizon, overlapping)
-
-
-def _axial_lateral(axis: np.ndarray, w_x: np.ndarray, w_y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Axial ``w . u`` and signed lateral ``u x w`` (> 0 left of the axis) components."""
-    return w_x * axis[..., 0] + w_y * axis[..., 1], w_y * axis[..., 0] - w_x * axis[..., 1]
-
-
-def _cone_depth(frame: _DiskFrame, axial: np.ndarray, lateral: np.ndarray) -> np.ndarray:
-    """Signed depth (m/s, > 0 inside) of relative velocities given by their frame components."""
-    lateral = np.abs(lateral)
-    offset = axial - frame.cut_distance
-    centre_distance = np.sqrt(offset * offset + lateral * lateral)
-    facing_apex = -offset >= frame.sin_half * centre_distance
-    depth = np.where(facing_apex, frame.cut_radius - centre_distance,
-                     axial * frame.sin_half - lateral * frame.cos_half)
-    return np.where(frame.overlapping, axial, depth)
-
-
-def _cone_escape(frame: _DiskFrame, axial: np.ndarray, lateral: np.ndarray,
-                 overlap_cut: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Escape ``u`` and outward normal, both ``(*S, 2)`` in world axes, for frame components.
-
-    ``u`` goes from ``w`` to the nearest boundary point, so ``u . normal`` is the signed depth.
-    ``overlap_cut`` = (centre distance, radius) in m/s replaces the half-plane of overlapping slots by
-    that disk (RVO2's cut-off circle at the time step).
+    Returns axis (2, unit along p, +x where p = 0), sin_half = r / |p|, cos_half (0 when
+    overlapping), cut_distance = |p| / tau and cut_radius = r / tau (m/s), overlapping (|p| <= r).
     """
-    side = np.where(lateral > 0, 1.0, -1.0)  # ties go to the right leg, as in RVO2
-    offset = axial - frame.cut_distance
-    centre_distance = np.sqrt(offset * offset + lateral * lateral)
-    on_arc = (-offset >= frame.sin_half * centre_distance) & (centre_distance > 0)
-    safe_centre_distance = np.where(centre_distance > 0, centre_distance, 1.0)
-    normal_axial = np.where(on_arc, offset / safe_centre_distance, -frame.sin_half)
-    normal_lateral = np.where(on_arc, lateral / safe_centre_distance, side * frame.cos_half)
-    depth = np.where(on_arc, frame.cut_radius - centre_distance,
-                     axial * frame.sin_half - np.abs(lateral) * frame.cos_half)
-    if overlap_cut is None:
-        overlap_normal_axial, overlap_normal_lateral, overlap_depth = -1.0, 0.0, axial
+    distance = math.sqrt(px * px + py * py)
+    if distance == 0.0:
+        axis_x, axis_y, safe_distance = 1.0, 0.0, 1.0
     else:
-        cut_distance, cut_radius = overlap_cut
-        overlap_offset = axial - cut_distance
-        overlap_centre_distance = np.sqrt(overlap_offset**2 + lateral**2)
-        inside_centre = overlap_centre_distance > 0
-        safe = np.where(inside_centre, overlap_centre_distance, 1.0)
-        overlap_normal_axial = np.where(inside_centre, overlap_offset / safe, -1.0)
-        overlap_normal_lateral = np.where(inside_centre, lateral / safe, 0.0)
-        overlap_depth = cut_radius - overlap_centre_distance
-    normal_axial = np.where(frame.overlapping, overlap_normal_axial, normal_axial)
-    normal_lateral = np.where(frame.overlapping, overlap_normal_lateral, normal_lateral)
-    depth = np.where(frame.overlapping, overlap_depth, depth)
-    axis_x, axis_y = frame.axis[..., 0], frame.axis[..., 1]
-    normal = np.stack([normal_axial * axis_x - normal_lateral * axis_y,
-                       normal_axial * axis_y + normal_lateral * axis_x], axis=-1)
-    return depth[..., None] * normal, normal
+        axis_x, axis_y, safe_distance = px / distance, py / distance, distance
+    overlapping = distance <= radius
+    sin_half = 1.0 if overlapping else max(radius / safe_distance, 0.0)
+    cos_half = math.sqrt(1.0 - sin_half * sin_half)
+    return axis_x, axis_y, sin_half, cos_half, distance / time_horizon, radius / time_horizon, overlapping
 
 
-# --------------------------------------------------------------------------------------------------
-# Geometry of a VelocityObstacles batch.
+@_helper
+def _axial_lateral(axis_x: float, axis_y: float, w_x: float, w_y: float) -> tuple:
+    """Axial ``w . u`` and signed lateral ``u x w`` (> 0 left of the axis) components."""
+    return w_x * axis_x + w_y * axis_y, w_y * axis_x - w_x * axis_y
 
 
-@dataclass(frozen=True)
-class _Geometry:
-    """Derived constants of a ``VelocityObstacles`` batch, packed in few arrays so rows gather fast.
+@_helper
+def _depth(sin_half: float, cos_half: float, cut_distance: float, cut_radius: float, overlapping: bool,
+           axial: float, lateral: float) -> float:
+    """Signed depth (m/s, > 0 inside) of a relative velocity given by its frame components."""
+    if overlapping:
+        return axial
+    lateral = abs(lateral)
+    offset = axial - cut_distance
+    centre_distance = math.sqrt(offset * offset + lateral * lateral)
+    if -offset >= sin_half * centre_distance:  # facing the apex: nearest boundary point on the arc
+        return cut_radius - centre_distance
+    return axial * sin_half - lateral * cos_half
 
-    ``cones`` ``(R, M, 8)``: apex (2, m/s), axis (2), sin_half, cos_half, cut_distance, cut_radius
-    (m/s); ``cone_flags`` ``(R, M, 2)``: valid, overlapping; ``walls`` ``(R, W, 3)``: unit normal (2),
-    offset = gap / tau (m/s); ``wall_valid`` ``(R, W)``.
+
+@_helper
+def _escape(axis_x: float, axis_y: float, sin_half: float, cos_half: float, cut_distance: float, cut_radius: float,
+            overlapping: bool, axial: float, lateral: float, overlap_cut: bool, overlap_distance: float,
+            overlap_radius: float) -> tuple:
+    """Escape ``u`` and outward normal (world axes, 2 + 2) of a relative velocity given by its frame components.
+
+    ``u`` goes to the nearest boundary point, so ``u . normal`` is the signed depth. With
+    ``overlap_cut`` the half-plane of an overlapping slot is replaced by the disk at distance
+    ``overlap_distance`` along the axis with radius ``overlap_radius`` (m/s; RVO2's cut-off circle).
     """
-
-    cones: np.ndarray
-    cone_flags: np.ndarray
-    walls: np.ndarray
-    wall_valid: np.ndarray
-
-    @staticmethod
-    def of(vo: VelocityObstacles, rows: np.ndarray) -> "_Geometry":
-        """The geometry of rows ``rows`` (integer indices) of ``vo``."""
-        frame = _disk_frame(vo.rel_pos[rows], vo.radius[rows], vo.time_horizon)
-        cones = np.concatenate([vo.apex[rows], frame.axis, np.stack(
-            [frame.sin_half, frame.cos_half, frame.cut_distance, frame.cut_radius], axis=-1)], axis=-1)
-        walls = np.concatenate([vo.wall_normal[rows], (vo.wall_gap[rows] / vo.time_horizon)[..., None]], axis=-1)
-        return _Geometry(cones, np.stack([vo.valid[rows], frame.overlapping], axis=-1), walls, vo.wall_valid[rows])
-
-    def take(self, rows: np.ndarray) -> "_Geometry":
-        """The geometry of the given rows (indices may repeat)."""
-        return _Geometry(self.cones[rows], self.cone_flags[rows], self.walls[rows], self.wall_valid[rows])
-
-    @property
-    def apex(self) -> np.ndarray:
-        """(R, M, 2) m/s."""
-        return self.cones[..., 0:2]
-
-    @property
-    def cone_valid(self) -> np.ndarray:
-        """(R, M) bool."""
-        return self.cone_flags[..., 0]
-
-    @property
-    def frame(self) -> _DiskFrame:
-        """Cone frames, arrays (R, M)."""
-        c = self.cones
-        return _DiskFrame(c[..., 2:4], c[..., 4], c[..., 5], c[..., 6], c[..., 7], self.cone_flags[..., 1])
-
-    @property
-    def wall_normal(self) -> np.ndarray:
-        """(R, W, 2)."""
-        return self.walls[..., 0:2]
-
-    @property
-    def wall_offset(self) -> np.ndarray:
-        """(R, W) m/s."""
-        return self.walls[..., 2]
-
-    def depths(self, velocity: np.ndarray) -> np.ndarray:
-        """Signed depths ``(R, M + W)`` m/s of one velocity per row ``(R, 2)``; masked slots -inf."""
-        frame, apex = self.frame, self.apex
-        v_x, v_y = velocity[:, 0, None], velocity[:, 1, None]
-        cone = _cone_depth(frame, *_axial_lateral(frame.axis, v_x - apex[..., 0], v_y - apex[..., 1]))
-        normal = self.wall_normal
-        wall = v_x * normal[..., 0] + v_y * normal[..., 1] - self.wall_offset
-        return np.concatenate([np.where(self.cone_valid, cone, -np.inf), np.where(self.wall_valid, wall, -np.inf)],
-                              axis=1)
-
-    def single_slot(self, rows: np.ndarray, slots: np.ndarray) -> "_Geometry":
-        """Row ``rows[k]`` with only its slot ``slots[k]`` (cones first, then walls) left valid."""
-        num_cones = self.cones.shape[1]
-        keep = np.arange(num_cones + self.walls.shape[1]) == slots[:, None]
-        flags = self.cone_flags[rows]
-        flags[..., 0] &= keep[:, :num_cones]
-        return _Geometry(self.cones[rows], flags, self.walls[rows], self.wall_valid[rows] & keep[:, num_cones:])
-
-    def cone_frame(self, rows: np.ndarray, slots: np.ndarray) -> tuple[_DiskFrame, np.ndarray]:
-        """Frames (arrays ``(K,)``) and apexes ``(K, 2)`` m/s of cone ``slots[k]`` of row ``rows[k]``."""
-        flat = rows * self.cones.shape[1] + slots
-        cones = self.cones.reshape(-1, self.cones.shape[2])[flat]
-        overlapping = self.cone_flags.reshape(-1, 2)[flat, 1]
-        return _DiskFrame(cones[:, 2:4], cones[:, 4], cones[:, 5], cones[:, 6], cones[:, 7], overlapping), cones[:, 0:2]
-
-    def unsafe(self, points: np.ndarray, rows: np.ndarray, tolerance: float) -> np.ndarray:
-        """``(K,)`` bool: velocity ``points[k]`` is deeper than ``tolerance`` in a valid VO of row ``rows[k]``.
-
-        Evaluated on the (candidate, valid slot) pairs only.
-        """
-        unsafe = np.zeros(len(rows), dtype=bool)
-        candidate, slot = np.nonzero(self.cone_valid[rows])
-        frame, apex = self.cone_frame(rows[candidate], slot)
-        w = points[candidate] - apex
-        unsafe[candidate[_cone_depth(frame, *_axial_lateral(frame.axis, w[:, 0], w[:, 1])) > tolerance]] = True
-        candidate, slot = np.nonzero(self.wall_valid[rows])
-        walls = self.walls.reshape(-1, 3)[rows[candidate] * self.walls.shape[1] + slot]
-        excess = np.einsum("ki,ki->k", points[candidate], walls[:, 0:2]) - walls[:, 2]
-        unsafe[candidate[excess > tolerance]] = True
-        return unsafe
-
-    def escapes(self, points: np.ndarray, rows: np.ndarray, slots: np.ndarray) -> np.ndarray:
-        """Nearest boundary point ``(K, 2)`` to ``points[k]`` of slot ``slots[k]`` (cones, then walls), row ``rows[k]``."""
-        num_cones = self.cones.shape[1]
-        result = np.empty_like(points)
-        is_cone = slots < num_cones
-        frame, apex = self.cone_frame(rows[is_cone], slots[is_cone])
-        w = points[is_cone] - apex
-        escape, _ = _cone_escape(frame, *_axial_lateral(frame.axis, w[:, 0], w[:, 1]))
-        result[is_cone] = points[is_cone] + escape
-        walls = self.walls[rows[~is_cone], slots[~is_cone] - num_cones]
-        excess = np.einsum("ki,ki->k", points[~is_cone], walls[:, 0:2]) - walls[:, 2]
-        result[~is_cone] = points[~is_cone] - excess[:, None] * walls[:, 0:2]
-        return result
-
-    def boundary_primitives(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Lines ``{v : normal . v = offset}`` and cut circles bounding the VOs of each row.
-
-        Returns line normals ``(R, L, 2)``, offsets ``(R, L)`` m/s, validity ``(R, L)``
-        (L = 2M + W: left legs or half-plane lines, right legs, walls) and cut-circle centres
-        ``(R, M, 2)``, radii ``(R, M)`` m/s, validity ``(R, M)``.
-        """
-        f, apex, valid = self.frame, self.apex, self.cone_valid
-        lateral_axis = np.stack([-f.axis[..., 1], f.axis[..., 0]], axis=-1)
-        disk = valid & ~f.overlapping
-        left_leg = -f.sin_half[..., None] * f.axis + f.cos_half[..., None] * lateral_axis
-        right_leg = -f.sin_half[..., None] * f.axis - f.cos_half[..., None] * lateral_axis
-        first = np.where(f.overlapping[..., None], f.axis, left_leg)
-        normals = np.concatenate([first, right_leg, self.wall_normal], axis=1)
-        offsets = np.concatenate([np.einsum("rmi,rmi->rm", first, apex),
-                                  np.einsum("rmi,rmi->rm", right_leg, apex), self.wall_offset], axis=1)
-        line_valid = np.concatenate([valid, disk, self.wall_valid], axis=1)
-        centres = apex + f.cut_distance[..., None] * f.axis
-        return normals, offsets, line_valid, centres, f.cut_radius, disk
-
-
-def _slot_depths(vo: VelocityObstacles, velocity: np.ndarray) -> np.ndarray:
-    """Signed depths ``(R, M + W)`` m/s of one velocity per row ``(R, 2)``, computed on valid slots only."""
-    num_cones, num_walls = vo.num_cones, vo.num_walls
-    depth = np.full((vo.num_rows, num_cones + num_walls), -np.inf)
-    flat = np.flatnonzero(vo.valid)
-    rows = flat // num_cones if num_cones else flat
-    frame = _disk_frame(vo.rel_pos.reshape(-1, 2)[flat], vo.radius.reshape(-1)[flat], vo.time_horizon)
-    w = velocity[rows] - vo.apex.reshape(-1, 2)[flat]
-    depth[rows, flat - rows * num_cones] = _cone_depth(frame, *_axial_lateral(frame.axis, w[:, 0], w[:, 1]))
-    flat = np.flatnonzero(vo.wall_valid)
-    rows = flat // num_walls if num_walls else flat
-    wall = (np.einsum("ki,ki->k", velocity[rows], vo.wall_normal.reshape(-1, 2)[flat])
-            - vo.wall_gap.reshape(-1)[flat] / vo.time_horizon)
-    depth[rows, num_cones + flat - rows * num_walls] = wall
-    return depth
+    if overlapping:
+        if overlap_cut:
+            offset = axial - overlap_distance
+            centre_distance = math.sqrt(offset * offset + lateral * lateral)
+            if centre_distance > 0:
+                normal_axial, normal_lateral = offset / centre_distance, lateral / centre_distance
+            else:
+                normal_axial, normal_lateral = -1.0, 0.0
+            depth = overlap_radius - centre_distance
+        else:
+            normal_axial, normal_lateral, depth = -1.0, 0.0, axial
+    else:
+        offset = axial - cut_distance
+        centre_distance = math.sqrt(offset * offset + lateral * lateral)
+        if centre_distance > 0 and -offset >= sin_half * centre_distance:
+            normal_axial, normal_lateral = offset / centre_distance, lateral / centre_distance
+            depth = cut_radius - centre_distance
+        else:
+            side = 1.0 if lateral > 0 else -1.0  # ties go to the right leg, as in RVO2
+            normal_axial, normal_lateral = -sin_half, side * cos_half
+            depth = axial * sin_half - abs(lateral) * cos_half
+    normal_x = normal_axial * axis_x - normal_lateral * axis_y
+    normal_y = normal_axial * axis_y + normal_lateral * axis_x
+    return depth * normal_x, depth * normal_y, normal_x, normal_y
 
 
 # --------------------------------------------------------------------------------------------------
-# Public membership API.
+# Slot rules of the env's worlds (disk robots, disk obstacles, walls of [-bound, bound]^2).
+
+
+@_helper
+def _world_cone(positions: np.ndarray, velocities: np.ndarray, obstacle_centres: np.ndarray,
+                obstacle_radii: np.ndarray, b: int, n: int, slot: int, robot_radius: float, margin: float,
+                sensing_radius: float, inflation: float) -> tuple:
+    """Cone slot ``slot`` of robot ``n`` in world ``b``: rel_pos (2, m), apex (2, m/s), radius (m), valid.
+
+    Slots: the other robots in index order, then the obstacles (see ``disk_and_wall_obstacles``).
+    """
+    x, y = positions[b, n, 0], positions[b, n, 1]
+    others = positions.shape[1] - 1
+    if slot < others:
+        j = slot + (1 if slot >= n else 0)
+        px, py = positions[b, j, 0] - x, positions[b, j, 1] - y
+        apex_x, apex_y, other_radius = velocities[b, j, 0], velocities[b, j, 1], robot_radius
+    else:
+        k = slot - others
+        px, py = obstacle_centres[b, k, 0] - x, obstacle_centres[b, k, 1] - y
+        apex_x, apex_y, other_radius = 0.0, 0.0, obstacle_radii[b, k]
+    radius = robot_radius + other_radius + margin + inflation
+    reach = sensing_radius + other_radius
+    return px, py, apex_x, apex_y, radius, px * px + py * py <= reach * reach  # |p| - r_o <= s
+
+
+@_helper
+def _world_wall(x: float, y: float, wall: int, robot_radius: float, margin: float, bound: float,
+                sensing_radius: float, inflation: float) -> tuple:
+    """Wall slot ``wall`` (normals +x, -x, +y, -y) of a robot at ``(x, y)``: normal (2), gap (m), valid."""
+    if wall == 0:
+        normal_x, normal_y, toward = 1.0, 0.0, x
+    elif wall == 1:
+        normal_x, normal_y, toward = -1.0, 0.0, -x
+    elif wall == 2:
+        normal_x, normal_y, toward = 0.0, 1.0, y
+    else:
+        normal_x, normal_y, toward = 0.0, -1.0, -y
+    clearance = bound - robot_radius - margin - inflation
+    return normal_x, normal_y, max(clearance - toward, 0.0), bound - toward <= sensing_radius
+
+
+# --------------------------------------------------------------------------------------------------
+# Row scratch: the valid slots of one row. cones (M, 8): apex (2, m/s), axis (2), sin_half, cos_half,
+# cut_distance, cut_radius (m/s); overlap (M,) bool; walls (W, 3): unit normal (2), gap / tau (m/s).
+
+
+@_helper
+def _put_cone(cones: np.ndarray, overlap: np.ndarray, m: int, apex_x: float, apex_y: float, px: float, py: float,
+              radius: float, time_horizon: float) -> None:
+    """Write the cone of relative position ``(px, py)``, radius and apex into scratch entry ``m``."""
+    axis_x, axis_y, sin_half, cos_half, cut_distance, cut_radius, overlapping = _frame(px, py, radius, time_horizon)
+    cones[m, 0], cones[m, 1], cones[m, 2], cones[m, 3] = apex_x, apex_y, axis_x, axis_y
+    cones[m, 4], cones[m, 5], cones[m, 6], cones[m, 7] = sin_half, cos_half, cut_distance, cut_radius
+    overlap[m] = overlapping
+
+
+@_helper
+def _put_wall(walls: np.ndarray, w: int, normal_x: float, normal_y: float, gap: float, time_horizon: float) -> None:
+    """Write a wall into scratch entry ``w``."""
+    walls[w, 0], walls[w, 1], walls[w, 2] = normal_x, normal_y, gap / time_horizon
+
+
+@_inlined
+def _load_row(apex: np.ndarray, rel_pos: np.ndarray, radius: np.ndarray, valid: np.ndarray,
+              wall_normal: np.ndarray, wall_gap: np.ndarray, wall_valid: np.ndarray, time_horizon: float, r: int,
+              cones: np.ndarray, overlap: np.ndarray, walls: np.ndarray) -> tuple:
+    """Scratch of row ``r`` of a ``VelocityObstacles`` batch; returns the numbers of valid cones and walls."""
+    m = 0
+    for k in range(radius.shape[1]):
+        if valid[r, k]:
+            _put_cone(cones, overlap, m, apex[r, k, 0], apex[r, k, 1], rel_pos[r, k, 0], rel_pos[r, k, 1],
+                      radius[r, k], time_horizon)
+            m += 1
+    w = 0
+    for k in range(wall_gap.shape[1]):
+        if wall_valid[r, k]:
+            _put_wall(walls, w, wall_normal[r, k, 0], wall_normal[r, k, 1], wall_gap[r, k], time_horizon)
+            w += 1
+    return m, w
+
+
+@_inlined
+def _load_world_row(positions: np.ndarray, velocities: np.ndarray, obstacle_centres: np.ndarray,
+                    obstacle_radii: np.ndarray, b: int, n: int, robot_radius: float, margin: float, bound: float,
+                    sensing_radius: float, inflation: float, time_horizon: float, cones: np.ndarray,
+                    overlap: np.ndarray, walls: np.ndarray) -> tuple:
+    """Scratch of robot ``n`` of world ``b`` built from the world state; returns the valid cone and wall counts."""
+    m = 0
+    for slot in range(cones.shape[0]):
+        px, py, apex_x, apex_y, radius, valid = _world_cone(positions, velocities, obstacle_centres, obstacle_radii,
+                                                            b, n, slot, robot_radius, margin, sensing_radius,
+                                                            inflation)
+        if valid:
+            _put_cone(cones, overlap, m, apex_x, apex_y, px, py, radius, time_horizon)
+            m += 1
+    w = 0
+    for wall in range(4):
+        normal_x, normal_y, gap, valid = _world_wall(positions[b, n, 0], positions[b, n, 1], wall, robot_radius,
+                                                     margin, bound, sensing_radius, inflation)
+        if valid:
+            _put_wall(walls, w, normal_x, normal_y, gap, time_horizon)
+            w += 1
+    return m, w
+
+
+@_helper
+def _cone_depth(cones: np.ndarray, overlap: np.ndarray, k: int, x: float, y: float) -> float:
+    """Signed depth (m/s) of velocity ``(x, y)`` in scratch cone ``k``."""
+    axial, lateral = _axial_lateral(cones[k, 2], cones[k, 3], x - cones[k, 0], y - cones[k, 1])
+    return _depth(cones[k, 4], cones[k, 5], cones[k, 6], cones[k, 7], overlap[k], axial, lateral)
+
+
+@_helper
+def _unsafe(cones: np.ndarray, overlap: np.ndarray, m: int, walls: np.ndarray, w: int, x: float, y: float,
+            tolerance: float) -> bool:
+    """Velocity ``(x, y)`` is deeper than ``tolerance`` in one of the row's VOs."""
+    for k in range(m):
+        if _cone_depth(cones, overlap, k, x, y) > tolerance:
+            return True
+    for k in range(w):
+        if x * walls[k, 0] + y * walls[k, 1] - walls[k, 2] > tolerance:
+            return True
+    return False
+
+
+@_helper
+def _offer(cones: np.ndarray, overlap: np.ndarray, m: int, walls: np.ndarray, w: int, x: float, y: float,
+           target_x: float, target_y: float, disc_sq: float, tolerance: float, best: float, best_x: float,
+           best_y: float) -> tuple:
+    """The running best (distance to the target, velocity) after offering candidate ``(x, y)``.
+
+    The candidate replaces the best when it is feasible (``x^2 + y^2 <= disc_sq`` and in no VO of the
+    row) and strictly nearer; the membership test runs only for nearer candidates.
+    """
+    if x * x + y * y > disc_sq:
+        return best, best_x, best_y
+    dx, dy = x - target_x, y - target_y
+    distance = math.sqrt(dx * dx + dy * dy)
+    if not distance < best or _unsafe(cones, overlap, m, walls, w, x, y, tolerance):
+        return best, best_x, best_y
+    return distance, x, y
+
+
+@_helper
+def _boundary_primitives(cones: np.ndarray, overlap: np.ndarray, m: int, walls: np.ndarray, w: int,
+                         lines: np.ndarray, circles: np.ndarray) -> tuple:
+    """Lines ``{v : normal . v = offset}`` and cut circles bounding the row's VOs; returns their counts.
+
+    ``lines`` ``(2M + W, 3)``: normal (2), offset (m/s) of the left legs or half-plane lines, the right
+    legs, then the walls; ``circles`` ``(M + 1, 3)``: centre (2), radius (m/s) of the disk cones.
+    """
+    count = 0
+    for right in (False, True):
+        for k in range(m):
+            if right and overlap[k]:
+                continue
+            apex_x, apex_y, axis_x, axis_y, sin_half, cos_half = (cones[k, 0], cones[k, 1], cones[k, 2],
+                                                                  cones[k, 3], cones[k, 4], cones[k, 5])
+            if overlap[k]:
+                normal_x, normal_y = axis_x, axis_y
+            else:  # -sin(alpha) u +- cos(alpha) u_perp with u_perp = (-u_y, u_x)
+                side = -cos_half if right else cos_half
+                normal_x, normal_y = -sin_half * axis_x + side * -axis_y, -sin_half * axis_y + side * axis_x
+            lines[count, 0], lines[count, 1] = normal_x, normal_y
+            lines[count, 2] = normal_x * apex_x + normal_y * apex_y
+            count += 1
+    for k in range(w):
+        lines[count, 0], lines[count, 1], lines[count, 2] = walls[k, 0], walls[k, 1], walls[k, 2]
+        count += 1
+    circle_count = 0
+    for k in range(m):
+        if not overlap[k]:
+            circles[circle_count, 0] = cones[k, 0] + cones[k, 6] * cones[k, 2]
+            circles[circle_count, 1] = cones[k, 1] + cones[k, 6] * cones[k, 3]
+            circles[circle_count, 2] = cones[k, 7]
+            circle_count += 1
+    return count, circle_count
+
+
+# --------------------------------------------------------------------------------------------------
+# Pairwise intersections of primitives.
+
+
+@_helper
+def _line_line(normal_ax: float, normal_ay: float, offset_a: float, normal_bx: float, normal_by: float,
+               offset_b: float) -> tuple:
+    """Intersection (2) of two lines and whether it exists (not parallel)."""
+    det = normal_ax * normal_by - normal_ay * normal_bx
+    if not abs(det) > _DEGENERACY_SLACK:
+        return 0.0, 0.0, False
+    x = (offset_a * normal_by - offset_b * normal_ay) / det
+    return x, (normal_ax * offset_b - normal_bx * offset_a) / det, True
+
+
+@_helper
+def _line_circle(normal_x: float, normal_y: float, offset: float, centre_x: float, centre_y: float,
+                 radius: float) -> tuple:
+    """Foot of the circle centre on the line, half-chord vector (2 + 2) and whether they meet."""
+    excess = normal_x * centre_x + normal_y * centre_y - offset
+    foot_x, foot_y = centre_x - excess * normal_x, centre_y - excess * normal_y
+    half_chord_sq = radius * radius - excess * excess
+    ok = half_chord_sq >= -_DEGENERACY_SLACK * max(radius * radius, 1.0)
+    half_chord = math.sqrt(max(half_chord_sq, 0.0))
+    return foot_x, foot_y, half_chord * -normal_y, half_chord * normal_x, ok
+
+
+@_helper
+def _circle_circle(centre_ax: float, centre_ay: float, radius_a: float, centre_bx: float, centre_by: float,
+                   radius_b: float) -> tuple:
+    """Midpoint of the common chord, half-chord vector (2 + 2) and whether the circles meet."""
+    between_x, between_y = centre_bx - centre_ax, centre_by - centre_ay
+    distance = math.sqrt(between_x * between_x + between_y * between_y)
+    slack = _DEGENERACY_SLACK * max(max(radius_a, radius_b), 1.0)
+    if not (distance > 0 and distance <= radius_a + radius_b + slack and distance >= abs(radius_a - radius_b) - slack):
+        return 0.0, 0.0, 0.0, 0.0, False
+    along = (distance * distance + radius_a * radius_a - radius_b * radius_b) / (2 * distance)
+    unit_x, unit_y = between_x / distance, between_y / distance
+    half_chord = math.sqrt(max(radius_a * radius_a - along * along, 0.0))
+    return centre_ax + along * unit_x, centre_ay + along * unit_y, half_chord * -unit_y, half_chord * unit_x, True
+
+
+# --------------------------------------------------------------------------------------------------
+# Projections of one row.
+
+
+@_helper
+def _min_row(cones: np.ndarray, overlap: np.ndarray, m: int, walls: np.ndarray, w: int, lines: np.ndarray,
+             circles: np.ndarray, target_x: float, target_y: float, speed_limit: float, tolerance: float) -> tuple:
+    """Exact min projection of one row in the speed disc: velocity (2), projected, feasible (see ``min_projection``)."""
+    speed = math.sqrt(target_x * target_x + target_y * target_y)
+    scale = min(1.0, speed_limit / (speed if speed > 0 else 1.0))
+    reference_x, reference_y = target_x * scale, target_y * scale
+    if not _unsafe(cones, overlap, m, walls, w, reference_x, reference_y, tolerance):
+        return reference_x, reference_y, False, True
+    disc_sq = (speed_limit + tolerance) * (speed_limit + tolerance)
+    best, best_x, best_y = np.inf, 0.0, 0.0
+
+    # Stage 1: the exit point of each violated VO; any feasible velocity is at least the deepest
+    # violation away, and |target| - max_speed.
+    lower_bound = max(0.0, speed - speed_limit)
+    for k in range(m):
+        w_x, w_y = target_x - cones[k, 0], target_y - cones[k, 1]
+        axial, lateral = _axial_lateral(cones[k, 2], cones[k, 3], w_x, w_y)
+        depth = _depth(cones[k, 4], cones[k, 5], cones[k, 6], cones[k, 7], overlap[k], axial, lateral)
+        lower_bound = max(lower_bound, depth)
+        if depth > tolerance:
+            u_x, u_y, _, _ = _escape(cones[k, 2], cones[k, 3], cones[k, 4], cones[k, 5], cones[k, 6], cones[k, 7],
+                                     overlap[k], axial, lateral, False, 0.0, 0.0)
+            x, y = target_x + u_x, target_y + u_y
+            best, best_x, best_y = _offer(cones, overlap, m, walls, w, x, y, target_x, target_y, disc_sq,
+                                          tolerance, best, best_x, best_y)
+    for k in range(w):
+        excess = target_x * walls[k, 0] + target_y * walls[k, 1] - walls[k, 2]
+        lower_bound = max(lower_bound, excess)
+        if excess > tolerance:
+            x, y = target_x - excess * walls[k, 0], target_y - excess * walls[k, 1]
+            best, best_x, best_y = _offer(cones, overlap, m, walls, w, x, y, target_x, target_y, disc_sq,
+                                          tolerance, best, best_x, best_y)
+    if best <= lower_bound * (1.0 + _OPTIMALITY_SLACK) + _OPTIMALITY_SLACK:
+        return best_x, best_y, True, True
+
+    # Stage 2: feet on, and pairwise intersections of, the primitives that meet the speed disc and
+    # lie within the best distance so far (all of them while none is known).
+    lines_count, circles_count = _boundary_primitives(cones, overlap, m, walls, w, lines, circles)
+    circles[circles_count, 0], circles[circles_count, 1], circles[circles_count, 2] = 0.0, 0.0, speed_limit
+    circles_count += 1
+    usable = speed_limit + tolerance
+    near = best + (tolerance + _OPTIMALITY_SLACK * (1.0 + best))  # reach + slack
+    kept = 0
+    for i in range(lines_count):
+        excess = lines[i, 0] * target_x + lines[i, 1] * target_y - lines[i, 2]
+        if abs(lines[i, 2]) <= usable and abs(excess) <= near:
+            lines[kept, 0], lines[kept, 1], lines[kept, 2] = lines[i, 0], lines[i, 1], lines[i, 2]
+            kept += 1
+    lines_count, kept = kept, 0
+    for i in range(circles_count):
+        centre_x, centre_y, radius = circles[i, 0], circles[i, 1], circles[i, 2]
+        out_x, out_y = target_x - centre_x, target_y - centre_y
+        if (abs(math.sqrt(centre_x * centre_x + centre_y * centre_y) - radius) <= usable
+                and abs(math.sqrt(out_x * out_x + out_y * out_y) - radius) <= near):
+            circles[kept, 0], circles[kept, 1], circles[kept, 2] = centre_x, centre_y, radius
+            kept += 1
+    circles_count = kept
+    for i in range(lines_count):  # feet on lines
+        excess = lines[i, 0] * target_x + lines[i, 1] * target_y - lines[i, 2]
+        x, y = target_x - excess * lines[i, 0], target_y - excess * lines[i, 1]
+        best, best_x, best_y = _offer(cones, overlap, m, walls, w, x, y, target_x, target_y, disc_sq, tolerance, best,
+                                      best_x, best_y)
+    for i in range(circles_count):  # feet on circles; at the centre (1, 0) stands for every point
+        out_x, out_y = target_x - circles[i, 0], target_y - circles[i, 1]
+        length = math.sqrt(out_x * out_x + out_y * out_y)
+        if length > 0:
+            out_x, out_y = out_x / length, out_y / length
+        else:
+            out_x, out_y = 1.0, 0.0
+        x, y = circles[i, 0] + circles[i, 2] * out_x, circles[i, 1] + circles[i, 2] * out_y
+        best, best_x, best_y = _offer(cones, overlap, m, walls, w, x, y, target_x, target_y, disc_sq, tolerance, best,
+                                      best_x, best_y)
+    for i in range(lines_count):
+        for j in range(i + 1, lines_count):
+            x, y, ok = _line_line(lines[i, 0], lines[i, 1], lines[i, 2], lines[j, 0], lines[j, 1], lines[j, 2])
+            if ok:
+                best, best_x, best_y = _offer(cones, overlap, m, walls, w, x, y, target_x, target_y, disc_sq,
+                                              tolerance, best, best_x, best_y)
+    for i in range(lines_count):
+        for j in range(circles_count):
+            base_x, base_y, chord_x, chord_y, ok = _line_circle(lines[i, 0], lines[i, 1], lines[i, 2], circles[j, 0],
+                                                                circles[j, 1], circles[j, 2])
+            if ok:
+                for sign in (1.0, -1.0):
+                    x, y = base_x + sign * chord_x, base_y + sign * chord_y
+                    best, best_x, best_y = _offer(cones, overlap, m, walls, w, x, y, target_x, target_y, disc_sq,
+                                                  tolerance, best, best_x, best_y)
+    for i in range(circles_count):
+        for j in range(i + 1, circles_count):
+            base_x, base_y, chord_x, chord_y, ok = _circle_circle(circles[i, 0], circles[i, 1], circles[i, 2],
+                                                                  circles[j, 0], circles[j, 1], circles[j, 2])
+            if ok:
+                for sign in (1.0, -1.0):
+                    x, y = base_x + sign * chord_x, base_y + sign * chord_y
+                    best, best_x, best_y = _offer(cones, overlap, m, walls, w, x, y, target_x, target_y, disc_sq,
+                                                  tolerance, best, best_x, best_y)
+    return best_x, best_y, True, best < np.inf
+
+
+@_helper
+def _segment_row(cones: np.ndarray, overlap: np.ndarray, m: int, walls: np.ndarray, w: int, lines: np.ndarray,
+                 circles: np.ndarray, target_x: float, target_y: float, heading_x: float, heading_y: float,
+                 speed_limit: float, tolerance: float) -> tuple:
+    """Min projection of one row onto the segment ``{s d : |s| <= max_speed}``: velocity (2), projected, feasible.
+
+    The safe part of the segment is a union of intervals whose ends are ``+-max_speed`` or crossings
+    of the line with a boundary primitive, so the nearest safe point is one of those ends (or 0).
+    """
+    norm = math.sqrt(heading_x * heading_x + heading_y * heading_y)
+    d_x, d_y = heading_x / norm, heading_y / norm
+    along = min(max(target_x * d_x + target_y * d_y, -speed_limit), speed_limit)
+    reference_x, reference_y = along * d_x, along * d_y
+    if not _unsafe(cones, overlap, m, walls, w, reference_x, reference_y, tolerance):
+        return reference_x, reference_y, False, True
+    disc_sq = (speed_limit + tolerance) * (speed_limit + tolerance)
+    reach = speed_limit + tolerance
+    best, best_x, best_y = np.inf, 0.0, 0.0
+    lines_count, circles_count = _boundary_primitives(cones, overlap, m, walls, w, lines, circles)
+    # candidate parameters s: the ends and 0, the line crossings, then both crossings of each cut circle
+    for i in range(3 + lines_count + 2 * circles_count):
+        if i < 3:
+            s, ok = (i - 1.0) * speed_limit, True
+        elif i < 3 + lines_count:
+            normal_along = lines[i - 3, 0] * d_x + lines[i - 3, 1] * d_y
+            ok = abs(normal_along) > _DEGENERACY_SLACK
+            s = lines[i - 3, 2] / normal_along if ok else 0.0
+        else:
+            j = (i - 3 - lines_count) % circles_count
+            centre_x, centre_y, radius = circles[j, 0], circles[j, 1], circles[j, 2]
+            centre_along = centre_x * d_x + centre_y * d_y
+            discriminant = centre_along * centre_along - (centre_x * centre_x + centre_y * centre_y) + radius * radius
+            ok = discriminant >= -_DEGENERACY_SLACK * max(radius * radius, 1.0)
+            root = math.sqrt(max(discriminant, 0.0))
+            s = centre_along - root if i < 3 + lines_count + circles_count else centre_along + root
+        if ok and abs(s) <= reach:
+            s = min(max(s, -speed_limit), speed_limit)
+            best, best_x, best_y = _offer(cones, overlap, m, walls, w, s * d_x, s * d_y, target_x, target_y, disc_sq,
+                                          tolerance, best, best_x, best_y)
+    return best_x, best_y, True, best < np.inf
+
+
+@_helper
+def _sigmoid_row(cones: np.ndarray, overlap: np.ndarray, m: int, walls: np.ndarray, w: int, target_x: float,
+                 target_y: float, speed_limit: float, tolerance: float, sharpness: float) -> tuple:
+    """Sigmoid projection of one row: velocity (2), projected, feasible (see ``sigmoid_projection``)."""
+    projected = _unsafe(cones, overlap, m, walls, w, target_x, target_y, tolerance)
+    x, y = target_x, target_y
+    for k in range(m):
+        apex_x, apex_y, axis_x, axis_y = cones[k, 0], cones[k, 1], cones[k, 2], cones[k, 3]
+        axial, lateral = _axial_lateral(axis_x, axis_y, x - apex_x, y - apex_y)
+        if _depth(cones[k, 4], cones[k, 5], cones[k, 6], cones[k, 7], overlap[k], axial, lateral) > tolerance:
+            if overlap[k]:  # half-plane: min projection onto its line
+                new_axial, new_lateral = 0.0, lateral
+            else:
+                # v_k + (v_i - v_k) sigmoid(z) = v_j + half_width (2 sigmoid(z) - 1) u_perp,
+                # and 2 sigmoid(z) - 1 = tanh(z / 2)
+                half_width = axial * cones[k, 4] / cones[k, 5]
+                safe_half_width = half_width if half_width > 0 else 1.0
+                new_axial = axial
+                new_lateral = half_width * math.tanh(0.5 * sharpness * lateral / safe_half_width)
+            x = apex_x + new_axial * axis_x + new_lateral * -axis_y
+            y = apex_y + new_axial * axis_y + new_lateral * axis_x
+    for k in range(w):
+        excess = x * walls[k, 0] + y * walls[k, 1] - walls[k, 2]
+        if excess > tolerance:
+            x, y = x - excess * walls[k, 0], y - excess * walls[k, 1]
+    speed = math.sqrt(x * x + y * y)
+    scale = min(1.0, speed_limit / (speed if speed > 0 else 1.0))
+    x, y = x * scale, y * scale
+    return x, y, projected, not _unsafe(cones, overlap, m, walls, w, x, y, tolerance)
+
+
+@_inlined
+def _project_row(cones: np.ndarray, overlap: np.ndarray, m: int, walls: np.ndarray, w: int, lines: np.ndarray,
+                 circles: np.ndarray, target_x: float, target_y: float, has_heading: bool, heading_x: float,
+                 heading_y: float, speed_limit: float, tolerance: float, mode: int, sharpness: float) -> tuple:
+    """Project one row (``mode`` ``_MIN`` or ``_SIGMOID``): velocity (2), projected, feasible.
+
+    With a heading, the sigmoid output is moved onto the heading line ``(v . d) d`` (``d`` as given)
+    and ``feasible`` is evaluated there.
+    """
+    if mode == _MIN:
+        if has_heading:
+            return _segment_row(cones, overlap, m, walls, w, lines, circles, target_x, target_y, heading_x,
+                                heading_y, speed_limit, tolerance)
+        return _min_row(cones, overlap, m, walls, w, lines, circles, target_x, target_y, speed_limit, tolerance)
+    x, y, projected, feasible = _sigmoid_row(cones, overlap, m, walls, w, target_x, target_y, speed_limit,
+                                             tolerance, sharpness)
+    if has_heading:
+        along = x * heading_x + y * heading_y
+        x, y = along * heading_x, along * heading_y
+        feasible = not _unsafe(cones, overlap, m, walls, w, x, y, tolerance)
+    return x, y, projected, feasible
+
+
+# --------------------------------------------------------------------------------------------------
+# Row-loop kernels.
+
+
+@_kernel
+def _scratch(cones: int, walls: int) -> tuple:
+    """Row scratch for up to ``cones`` cones and ``walls`` walls: cones, overlap, walls, lines, circles."""
+    return (np.empty((cones, 8)), np.empty(cones, dtype=np.bool_), np.empty((walls, 3)),
+            np.empty((2 * cones + walls, 3)), np.empty((cones + 1, 3)))
+
+
+@_kernel
+def _penetration_rows(apex, rel_pos, radius, valid, wall_normal, wall_gap, wall_valid, time_horizon, velocity, out):
+    """``out[r, slot]`` = signed depth of ``velocity[r]`` in each slot (cones, then walls), -inf where masked."""
+    cones = radius.shape[1]
+    for r in range(radius.shape[0]):
+        x, y = velocity[r, 0], velocity[r, 1]
+        for k in range(cones):
+            if not valid[r, k]:
+                out[r, k] = -np.inf
+                continue
+            axis_x, axis_y, sin_half, cos_half, cut_distance, cut_radius, overlapping = _frame(
+                rel_pos[r, k, 0], rel_pos[r, k, 1], radius[r, k], time_horizon)
+            axial, lateral = _axial_lateral(axis_x, axis_y, x - apex[r, k, 0], y - apex[r, k, 1])
+            out[r, k] = _depth(sin_half, cos_half, cut_distance, cut_radius, overlapping, axial, lateral)
+        for k in range(wall_gap.shape[1]):
+            if wall_valid[r, k]:
+                out[r, cones + k] = x * wall_normal[r, k, 0] + y * wall_normal[r, k, 1] - wall_gap[r, k] / time_horizon
+            else:
+                out[r, cones + k] = -np.inf
+
+
+@_kernel
+def _escape_rows(rel_pos, rel_vel, radius, time_horizon, overlap_cut, overlap_time, u, normal):
+    """Boundary escapes of relative velocities ``(K, 2)`` (see ``boundary_escape``)."""
+    for i in range(radius.shape[0]):
+        axis_x, axis_y, sin_half, cos_half, cut_distance, cut_radius, overlapping = _frame(
+            rel_pos[i, 0], rel_pos[i, 1], radius[i], time_horizon)
+        axial, lateral = _axial_lateral(axis_x, axis_y, rel_vel[i, 0], rel_vel[i, 1])
+        u[i, 0], u[i, 1], normal[i, 0], normal[i, 1] = _escape(
+            axis_x, axis_y, sin_half, cos_half, cut_distance, cut_radius, overlapping, axial, lateral, overlap_cut,
+            cut_distance * time_horizon / overlap_time, radius[i] / overlap_time)
+
+
+@_kernel
+def _project_rows(apex, rel_pos, radius, valid, wall_normal, wall_gap, wall_valid, time_horizon, velocity, heading,
+                  speed_limit, tolerance, mode, sharpness, out_velocity, out_projected, out_feasible):
+    """Project every row of a ``VelocityObstacles`` batch; ``heading`` ``(R, 2)`` or ``(0, 2)`` for none,
+    ``speed_limit`` ``(R,)`` or ``(1,)`` for all rows."""
+    cones, overlap, walls, lines, circles = _scratch(radius.shape[1], wall_gap.shape[1])
+    has_heading = heading.shape[0] > 0
+    per_row_limit = speed_limit.shape[0] > 1
+    for r in range(radius.shape[0]):
+        m, w = _load_row(apex, rel_pos, radius, valid, wall_normal, wall_gap, wall_valid, time_horizon, r, cones,
+                         overlap, walls)
+        heading_x, heading_y = (heading[r, 0], heading[r, 1]) if has_heading else (0.0, 0.0)
+        out_velocity[r, 0], out_velocity[r, 1], out_projected[r], out_feasible[r] = _project_row(
+            cones, overlap, m, walls, w, lines, circles, velocity[r, 0], velocity[r, 1], has_heading, heading_x,
+            heading_y, speed_limit[r if per_row_limit else 0], tolerance, mode, sharpness)
+
+
+@_kernel
+def _build_rows(positions, velocities, obstacle_centres, obstacle_radii, robot_radius, margin, bound, sensing_radius,
+                inflation, apex, rel_pos, radius, valid, wall_normal, wall_gap, wall_valid):
+    """Fill the arrays of ``disk_and_wall_obstacles`` (rows b-major) from the slot rules."""
+    robots = positions.shape[1]
+    for b in range(positions.shape[0]):
+        for n in range(robots):
+            row = b * robots + n
+            for slot in range(radius.shape[1]):
+                (rel_pos[row, slot, 0], rel_pos[row, slot, 1], apex[row, slot, 0], apex[row, slot, 1],
+                 radius[row, slot], valid[row, slot]) = _world_cone(positions, velocities, obstacle_centres,
+                                                                    obstacle_radii, b, n, slot, robot_radius, margin,
+                                                                    sensing_radius, inflation)
+            for wall in range(4):
+                (wall_normal[row, wall, 0], wall_normal[row, wall, 1], wall_gap[row, wall],
+                 wall_valid[row, wall]) = _world_wall(positions[b, n, 0], positions[b, n, 1], wall, robot_radius,
+                                                      margin, bound, sensing_radius, inflation)
+
+
+@_helper
+def _all_finite(values: np.ndarray) -> bool:
+    """Every entry of ``values`` (C-contiguous) is finite."""
+    flat = values.reshape(values.size)
+    for i in range(flat.shape[0]):
+        if not math.isfinite(flat[i]):
+            return False
+    return True
+
+
+@_helper
+def _all_at_least(values: np.ndarray, low: float) -> bool:
+    """Every entry of ``values`` (C-contiguous) is >= ``low``."""
+    flat = values.reshape(values.size)
+    for i in range(flat.shape[0]):
+        if not flat[i] >= low:
+            return False
+    return True
+
+
+# Status codes of _project_world_rows and their messages.
+_WORLD_ERRORS = {
+    1: "positions/velocities: expected finite values",
+    2: "commanded: expected finite values",
+    3: "direction: expected finite values",
+    4: "direction: every row needs a non-zero heading",
+    5: "obstacle_centres/obstacle_radii: expected finite values and radii >= 0",
+    6: "max_speed: must be finite and >= 0",
+}
+
+
+@_kernel
+def _project_world_rows(positions, velocities, commanded, heading, obstacle_centres, obstacle_radii, robot_radius,
+                        margin, bound, sensing_radius, inflation, time_horizon, speed_limit, tolerance, mode, sharpness,
+                        out_velocity, out_projected, out_feasible) -> int:
+    """Build each robot's VOs from the world state and project its command; returns 0 or a ``_WORLD_ERRORS`` code.
+
+    ``heading`` ``(B, N, 2)`` or ``(0, N, 2)`` for none; ``speed_limit`` ``(B * N,)`` or ``(1,)``.
+    """
+    worlds, robots = positions.shape[0], positions.shape[1]
+    has_heading = heading.shape[0] > 0
+    if not (_all_finite(positions) and _all_finite(velocities)):
+        return 1
+    if not _all_finite(commanded):
+        return 2
+    if has_heading:
+        if not _all_finite(heading):
+            return 3
+        if mode == _MIN:
+            for b in range(worlds):
+                for n in range(robots):
+                    if heading[b, n, 0] * heading[b, n, 0] + heading[b, n, 1] * heading[b, n, 1] == 0:
+                        return 4
+    if not (_all_finite(obstacle_centres) and _all_finite(obstacle_radii) and _all_at_least(obstacle_radii, 0.0)):
+        return 5
+    if not (_all_finite(speed_limit) and _all_at_least(speed_limit, 0.0)):
+        return 6
+    cones, overlap, walls, lines, circles = _scratch(max(robots - 1, 0) + obstacle_radii.shape[1], 4)
+    per_row_limit = speed_limit.shape[0] > 1
+    for b in range(worlds):
+        for n in range(robots):
+            m, w = _load_world_row(positions, velocities, obstacle_centres, obstacle_radii, b, n, robot_radius, margin,
+                                   bound, sensing_radius, inflation, time_horizon, cones, overlap, walls)
+            heading_x, heading_y = (heading[b, n, 0], heading[b, n, 1]) if has_heading else (0.0, 0.0)
+            out_velocity[b, n, 0], out_velocity[b, n, 1], out_projected[b, n], out_feasible[b, n] = _project_row(
+                cones, overlap, m, walls, w, lines, circles, commanded[b, n, 0], commanded[b, n, 1], has_heading,
+                heading_x, heading_y, speed_limit[b * robots + n if per_row_limit else 0], tolerance, mode, sharpness)
+    return 0
+
+
+# --------------------------------------------------------------------------------------------------
+# Validation helpers.
+
+_NO_HEADING = np.zeros((0, 2))
 
 
 def _velocities(values: np.ndarray, rows: int, name: str) -> np.ndarray:
-    """``values`` as a finite float64 ``(rows, 2)`` array, else ValueError naming it."""
-    values = np.asarray(values, dtype=np.float64)
+    """``values`` as a finite, C-contiguous float64 ``(rows, 2)`` array, else ValueError naming it."""
+    values = np.ascontiguousarray(values, dtype=np.float64)
     if values.shape != (rows, 2) or not np.all(np.isfinite(values)):
         raise ValueError(f"{name}: expected finite values of shape {(rows, 2)}, got shape {values.shape}")
     return values
@@ -406,11 +856,40 @@ def _check_tolerance(tolerance: float) -> None:
 
 
 def _speed_limits(max_speed: float | np.ndarray, rows: int) -> np.ndarray:
-    """Per-row speed limits ``(R,)`` m/s, validated."""
-    limits = np.broadcast_to(np.asarray(max_speed, dtype=np.float64), (rows,))
+    """Speed limits m/s, validated: ``(1,)`` for a Python scalar (the kernels broadcast it), else ``(R,)``."""
+    if isinstance(max_speed, (int, float)):
+        if not (math.isfinite(max_speed) and max_speed >= 0):
+            raise ValueError("max_speed: must be finite and >= 0")
+        return np.array([float(max_speed)])
+    limits = np.ascontiguousarray(np.broadcast_to(np.asarray(max_speed, dtype=np.float64), (rows,)))
     if not np.all(np.isfinite(limits) & (limits >= 0)):
         raise ValueError("max_speed: must be finite and >= 0")
     return limits
+
+
+def _check_world_scalars(robot_radius: float, margin: float, bound: float, sensing_radius: float,
+                         time_horizon: float, inflation: float) -> None:
+    """ValueError naming the first invalid length (m) or horizon (s) of a world."""
+    for name, value in (("robot_radius", robot_radius), ("margin", margin), ("sensing_radius", sensing_radius),
+                        ("inflation", inflation)):
+        if not (math.isfinite(value) and value >= 0):
+            raise ValueError(f"{name}: must be finite and >= 0, got {value!r}")
+    for name, value in (("bound", bound), ("time_horizon", time_horizon)):
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f"{name}: must be finite and > 0, got {value!r}")
+
+
+def _projection(vo: VelocityObstacles, target: np.ndarray, heading: np.ndarray, speed_limit: np.ndarray,
+                tolerance: float, mode: int, sharpness: float) -> ProjectionResult:
+    """Run the row kernel on validated inputs."""
+    rows = vo.num_rows
+    result = ProjectionResult(np.empty((rows, 2)), np.empty(rows, dtype=bool), np.empty(rows, dtype=bool))
+    _project_rows(*vo._kernel_args(), target, heading, speed_limit, float(tolerance), mode, float(sharpness), *result)
+    return result
+
+
+# --------------------------------------------------------------------------------------------------
+# Public API.
 
 
 def penetration(vo: VelocityObstacles, velocity: np.ndarray) -> np.ndarray:
@@ -419,7 +898,10 @@ def penetration(vo: VelocityObstacles, velocity: np.ndarray) -> np.ndarray:
     Positive inside (distance to the boundary), negative outside (minus the distance to the VO),
     ``-inf`` for masked slots.
     """
-    return _slot_depths(vo, _velocities(velocity, vo.num_rows, "velocity"))
+    velocity = _velocities(velocity, vo.num_rows, "velocity")
+    out = np.empty((vo.num_rows, vo.num_cones + vo.num_walls))
+    _penetration_rows(*vo._kernel_args(), velocity, out)
+    return out
 
 
 def inside(vo: VelocityObstacles, velocity: np.ndarray, tolerance: float = 1e-9) -> np.ndarray:
@@ -453,274 +935,21 @@ def boundary_escape(rel_pos: np.ndarray, rel_vel: np.ndarray, radius: np.ndarray
         raise ValueError(f"time_horizon: must be finite and > 0, got {time_horizon!r}")
     if overlap_time is not None and not (math.isfinite(overlap_time) and overlap_time > 0):
         raise ValueError(f"overlap_time: must be finite and > 0, got {overlap_time!r}")
-    rel_pos, rel_vel, radius = np.broadcast_arrays(np.asarray(rel_pos, dtype=np.float64),
-                                                   np.asarray(rel_vel, dtype=np.float64),
-                                                   np.asarray(radius, dtype=np.float64)[..., None])
-    radius = radius[..., 0]
-    frame = _disk_frame(rel_pos, radius, time_horizon)
-    axial, lateral = _axial_lateral(frame.axis, rel_vel[..., 0], rel_vel[..., 1])
-    overlap_cut = None
-    if overlap_time is not None:
-        overlap_cut = (frame.cut_distance * time_horizon / overlap_time, radius / overlap_time)
-    return _cone_escape(frame, axial, lateral, overlap_cut)
+    rel_pos, rel_vel = np.asarray(rel_pos, dtype=np.float64), np.asarray(rel_vel, dtype=np.float64)
+    radius = np.asarray(radius, dtype=np.float64)
+    shape = np.broadcast_shapes(rel_pos.shape, rel_vel.shape, radius.shape + (2,))
+    u, normal = np.empty(shape), np.empty(shape)
+    _escape_rows(_flat(rel_pos, shape).reshape(-1, 2), _flat(rel_vel, shape).reshape(-1, 2),
+                 _flat(radius, shape[:-1]).reshape(-1), float(time_horizon), overlap_time is not None,
+                 1.0 if overlap_time is None else float(overlap_time), u.reshape(-1, 2), normal.reshape(-1, 2))
+    return u, normal
 
 
-# --------------------------------------------------------------------------------------------------
-# Exact min projection.
-
-
-def _nearest_feasible(geometry: _Geometry, target: np.ndarray, speed_limit: np.ndarray, points: np.ndarray,
-                      rows: np.ndarray, tolerance: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Among candidate velocities ``points`` ``(K, 2)`` of rows ``rows`` ``(K,)``, the nearest feasible one per row.
-
-    Feasible: within the speed limit (+ tolerance) and in no VO. Returns the rows that have one
-    (unique), their best candidate ``(., 2)`` and its distance to ``target[row]`` (m/s).
-    """
-    within = np.einsum("ki,ki->k", points, points) <= (speed_limit[rows] + tolerance) ** 2
-    points, rows = points[within], rows[within]
-    safe = ~geometry.unsafe(points, rows, tolerance)
-    points, rows = points[safe], rows[safe]
-    distance = _length(points - target[rows])
-    order = np.lexsort((distance, rows))
-    first = np.ones(len(order), dtype=bool)
-    first[1:] = rows[order[1:]] != rows[order[:-1]]
-    best = order[first]
-    return rows[best], points[best], distance[best]
-
-
-class _Best(NamedTuple):
-    """Running best feasible velocity per row (``distance`` inf while none is known)."""
-
-    velocity: np.ndarray  # (R, 2) m/s
-    distance: np.ndarray  # (R,) m/s from the target
-
-    def offer(self, rows: np.ndarray, velocity: np.ndarray, distance: np.ndarray) -> None:
-        """Keep ``velocity[k]`` for ``rows[k]`` (unique rows) where it is closer than the current best."""
-        better = distance < self.distance[rows]
-        self.velocity[rows[better]] = velocity[better]
-        self.distance[rows[better]] = distance[better]
-
-
-class _Primitives(NamedTuple):
-    """Boundary primitives of R rows: lines ``{v : normal . v = offset}`` and circles, with usability masks."""
-
-    line_normal: np.ndarray  # (R, L, 2)
-    line_offset: np.ndarray  # (R, L) m/s
-    line_usable: np.ndarray  # (R, L) valid and meeting the speed disc
-    circle_centre: np.ndarray  # (R, C, 2) m/s, cut circles then the speed circle
-    circle_radius: np.ndarray  # (R, C) m/s
-    circle_usable: np.ndarray  # (R, C)
-
-    @staticmethod
-    def of(geometry: _Geometry, speed_limit: np.ndarray, tolerance: float) -> "_Primitives":
-        normal, offset, line_valid, centre, radius, circle_valid = geometry.boundary_primitives()
-        rows = len(speed_limit)
-        centre = np.concatenate([centre, np.zeros((rows, 1, 2))], axis=1)
-        radius = np.concatenate([radius, speed_limit[:, None]], axis=1)
-        circle_valid = np.concatenate([circle_valid, np.ones((rows, 1), dtype=bool)], axis=1)
-        reach = speed_limit[:, None] + tolerance
-        line_usable = line_valid & (np.abs(offset) <= reach)
-        circle_usable = circle_valid & (np.abs(_length(centre) - radius) <= reach)
-        return _Primitives(normal, offset, line_usable, centre, radius, circle_usable)
-
-
-def _line_line(normal_a: np.ndarray, offset_a: np.ndarray, normal_b: np.ndarray,
-               offset_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Intersections ``(K, 1, 2)`` of line pairs and whether they exist ``(K, 1)`` (not parallel)."""
-    det = normal_a[:, 0] * normal_b[:, 1] - normal_a[:, 1] * normal_b[:, 0]
-    ok = np.abs(det) > _DEGENERACY_SLACK
-    det = np.where(ok, det, 1.0)
-    x = (offset_a * normal_b[:, 1] - offset_b * normal_a[:, 1]) / det
-    y = (normal_a[:, 0] * offset_b - normal_b[:, 0] * offset_a) / det
-    return np.stack([x, y], axis=1)[:, None], ok[:, None]
-
-
-def _line_circle(normal: np.ndarray, offset: np.ndarray, centre: np.ndarray,
-                 radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Both intersections ``(K, 2, 2)`` of lines with circles and whether they exist ``(K, 2)``."""
-    excess = np.einsum("ki,ki->k", normal, centre) - offset
-    foot = centre - excess[:, None] * normal
-    half_chord_sq = radius**2 - excess**2
-    ok = half_chord_sq >= -_DEGENERACY_SLACK * np.maximum(radius**2, 1.0)
-    tangent = np.stack([-normal[:, 1], normal[:, 0]], axis=1)
-    half_chord = np.sqrt(np.maximum(half_chord_sq, 0.0))[:, None] * tangent
-    return np.stack([foot + half_chord, foot - half_chord], axis=1), np.stack([ok, ok], axis=1)
-
-
-def _circle_circle(centre_a: np.ndarray, radius_a: np.ndarray, centre_b: np.ndarray,
-                   radius_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Both intersections ``(K, 2, 2)`` of circle pairs and whether they exist ``(K, 2)``."""
-    between = centre_b - centre_a
-    distance = _length(between)
-    slack = _DEGENERACY_SLACK * np.maximum(np.maximum(radius_a, radius_b), 1.0)
-    ok = (distance > 0) & (distance <= radius_a + radius_b + slack) & (distance >= np.abs(radius_a - radius_b) - slack)
-    safe_distance = np.where(distance > 0, distance, 1.0)
-    along = (distance**2 + radius_a**2 - radius_b**2) / (2 * safe_distance)
-    unit = between / safe_distance[:, None]
-    tangent = np.stack([-unit[:, 1], unit[:, 0]], axis=1)
-    half_chord = np.sqrt(np.maximum(radius_a**2 - along**2, 0.0))[:, None] * tangent
-    base = centre_a + along[:, None] * unit
-    return np.stack([base + half_chord, base - half_chord], axis=1), np.stack([ok, ok], axis=1)
-
-
-def _near_primitives(primitives: _Primitives, target: np.ndarray, reach: np.ndarray,
-                     tolerance: float) -> tuple[np.ndarray, np.ndarray]:
-    """Usable lines ``(R, L)`` and circles ``(R, C)`` within ``reach`` ``(R,)`` m/s of the target.
-
-    Primitives farther away cannot hold a candidate nearer than ``reach``.
-    """
-    slack = (tolerance + _OPTIMALITY_SLACK * (1.0 + reach))[:, None]
-    line_excess = np.einsum("rli,ri->rl", primitives.line_normal, target) - primitives.line_offset
-    centre_distance = _length(target[:, None, :] - primitives.circle_centre)
-    near_lines = primitives.line_usable & (np.abs(line_excess) <= reach[:, None] + slack)
-    circle_gap = np.abs(centre_distance - primitives.circle_radius)
-    near_circles = primitives.circle_usable & (circle_gap <= reach[:, None] + slack)
-    return near_lines, near_circles
-
-
-def _feet(primitives: _Primitives, target: np.ndarray, lines: np.ndarray,
-          circles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Nearest points to the target of the selected lines ``(R, L)`` and circles ``(R, C)``.
-
-    Returns points ``(K, 2)`` and rows ``(K,)``.
-    """
-    line_rows, line = np.nonzero(lines)
-    normal = primitives.line_normal[line_rows, line]
-    excess = np.einsum("ki,ki->k", normal, target[line_rows]) - primitives.line_offset[line_rows, line]
-    line_feet = target[line_rows] - excess[:, None] * normal
-    circle_rows, circle = np.nonzero(circles)
-    outward = target[circle_rows] - primitives.circle_centre[circle_rows, circle]
-    length = _length(outward)
-    # at the centre every circle point is equally near; (1, 0) stands for all of them
-    direction = outward / np.where(length > 0, length, 1.0)[:, None]
-    direction[length == 0] = (1.0, 0.0)
-    circle_feet = (primitives.circle_centre[circle_rows, circle]
-                   + primitives.circle_radius[circle_rows, circle, None] * direction)
-    return np.concatenate([line_feet, circle_feet]), np.concatenate([line_rows, circle_rows])
-
-
-@functools.lru_cache(maxsize=64)
-def _pair_indices(num_lines: int, num_circles: int) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
-    """Index pairs (a, b) for line/line (a < b), line/circle and circle/circle (a < b) intersections."""
-    line_index, circle_index = np.meshgrid(np.arange(num_lines), np.arange(num_circles), indexing="ij")
-    return np.triu_indices(num_lines, 1), (line_index.ravel(), circle_index.ravel()), np.triu_indices(num_circles, 1)
-
-
-def _intersections(primitives: _Primitives, lines: np.ndarray, circles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """All pairwise intersections among the selected lines ``(R, L)`` and circles ``(R, C)``.
-
-    Returns points ``(K, 2)`` and rows ``(K,)``.
-    """
-    normal, offset, centre, radius = (primitives.line_normal, primitives.line_offset, primitives.circle_centre,
-                                      primitives.circle_radius)
-    line_pairs, line_circle_pairs, circle_pairs = _pair_indices(lines.shape[1], circles.shape[1])
-    points: list[np.ndarray] = []
-    rows: list[np.ndarray] = []
-    for selected_a, selected_b, (index_a, index_b), intersect in (
-            (lines, lines, line_pairs,
-             lambda r, a, b: _line_line(normal[r, a], offset[r, a], normal[r, b], offset[r, b])),
-            (lines, circles, line_circle_pairs,
-             lambda r, a, b: _line_circle(normal[r, a], offset[r, a], centre[r, b], radius[r, b])),
-            (circles, circles, circle_pairs,
-             lambda r, a, b: _circle_circle(centre[r, a], radius[r, a], centre[r, b], radius[r, b]))):
-        pair_rows, pair = np.nonzero(selected_a[:, index_a] & selected_b[:, index_b])
-        found, ok = intersect(pair_rows, index_a[pair], index_b[pair])
-        points.append(found[ok])
-        rows.append(np.broadcast_to(pair_rows[:, None], ok.shape)[ok])
-    return np.concatenate(points), np.concatenate(rows)
-
-
-def _exact_candidates(geometry: _Geometry, target: np.ndarray, speed_limit: np.ndarray, reach: np.ndarray,
-                      tolerance: float) -> tuple[np.ndarray, np.ndarray]:
-    """Feet of the target on, and pairwise intersections of, the primitives within ``reach`` ``(R,)`` m/s.
-
-    These hold the nearest feasible velocity whenever it is within ``reach``. Returns points
-    ``(K, 2)`` and rows ``(K,)``.
-    """
-    primitives = _Primitives.of(geometry, speed_limit, tolerance)
-    lines, circles = _near_primitives(primitives, target, reach, tolerance)
-    feet, feet_rows = _feet(primitives, target, lines, circles)
-    crossings, crossing_rows = _intersections(primitives, lines, circles)
-    return np.concatenate([feet, crossings]), np.concatenate([feet_rows, crossing_rows])
-
-
-def _project_holonomic(geometry: _Geometry, target: np.ndarray, depth: np.ndarray, speed_limit: np.ndarray,
-                       tolerance: float) -> tuple[np.ndarray, np.ndarray]:
-    """Nearest feasible velocity in the speed disc to ``target`` ``(R, 2)``: velocity ``(R, 2)``, feasible ``(R,)``.
-
-    ``depth`` ``(R, M + W)`` are the target's signed depths. Each stage offers candidates and may
-    raise a lower bound on the optimal distance; a row is done once its best feasible candidate
-    reaches the bound:
-
-    1. the exit point of each violated VO and the speed-clipped target (bound:
-       ``max(depths, |target| - max_speed)``);
-    2. where an exit point leaves the speed disc: the exact nearest point of ``disc - that VO``
-       (a relaxation, so its distance is a bound too);
-    3. the full enumeration over the primitives within the best distance found so far.
-    """
-    rows_count = len(target)
-    best = _Best(np.zeros((rows_count, 2)), np.full(rows_count, np.inf))
-    speed = _length(target)
-    lower_bound = np.maximum(np.max(depth, axis=1, initial=0.0), speed - speed_limit)
-
-    violated_rows, violated_slots = np.nonzero(depth > tolerance)
-    exits = geometry.escapes(target[violated_rows], violated_rows, violated_slots)
-    fast = np.nonzero(speed > speed_limit)[0]
-    clipped = target[fast] * (speed_limit[fast] / speed[fast])[:, None]
-    best.offer(*_nearest_feasible(geometry, target, speed_limit, np.concatenate([exits, clipped]),
-                                  np.concatenate([violated_rows, fast]), tolerance))
-
-    def pending() -> np.ndarray:
-        return best.distance > lower_bound * (1.0 + _OPTIMALITY_SLACK) + _OPTIMALITY_SLACK
-
-    leaves_disc = pending()[violated_rows] & (np.einsum("ki,ki->k", exits, exits)
-                                              > (speed_limit[violated_rows] + tolerance) ** 2)
-    if leaves_disc.any():
-        rows, slots = violated_rows[leaves_disc], violated_slots[leaves_disc]
-        single = geometry.single_slot(rows, slots)
-        single_target, single_limit = target[rows], speed_limit[rows]
-        points, point_rows = _exact_candidates(single, single_target, single_limit, np.full(len(rows), np.inf),
-                                               tolerance)
-        found, nearest, distance = _nearest_feasible(single, single_target, single_limit, points, point_rows, tolerance)
-        relaxed_distance = np.full(len(rows), np.inf)
-        relaxed_distance[found] = distance
-        np.maximum.at(lower_bound, rows, relaxed_distance)
-        best.offer(*_nearest_feasible(geometry, target, speed_limit, nearest, rows[found], tolerance))
-
-    rows = np.nonzero(pending())[0]
-    if len(rows):
-        sub, sub_target, sub_limit = geometry.take(rows), target[rows], speed_limit[rows]
-        points, point_rows = _exact_candidates(sub, sub_target, sub_limit, best.distance[rows], tolerance)
-        found, nearest, distance = _nearest_feasible(sub, sub_target, sub_limit, points, point_rows, tolerance)
-        best.offer(rows[found], nearest, distance)
-    return best.velocity, np.isfinite(best.distance)
-
-
-def _project_on_segment(geometry: _Geometry, target: np.ndarray, direction: np.ndarray, speed_limit: np.ndarray,
-                        tolerance: float) -> tuple[np.ndarray, np.ndarray]:
-    """Nearest feasible velocity on ``{s d : |s| <= max_speed}`` to ``target`` ``(R, 2)``: velocity, feasible.
-
-    The safe part of the segment is a union of intervals whose ends are ``+-max_speed`` or crossings
-    of the line with a boundary primitive, so the nearest safe point is one of those ends (or 0).
-    """
-    normals, offsets, line_valid, centres, radii, circle_valid = geometry.boundary_primitives()
-    limit = speed_limit[:, None]
-    normal_along = np.einsum("rli,ri->rl", normals, direction)
-    crosses = line_valid & (np.abs(normal_along) > _DEGENERACY_SLACK)
-    line_s = offsets / np.where(crosses, normal_along, 1.0)
-    centre_along = np.einsum("rmi,ri->rm", centres, direction)
-    discriminant = centre_along**2 - np.einsum("rmi,rmi->rm", centres, centres) + radii**2
-    meets = circle_valid & (discriminant >= -_DEGENERACY_SLACK * np.maximum(radii**2, 1.0))
-    root = np.sqrt(np.maximum(discriminant, 0.0))
-    ends = np.array([-1.0, 0.0, 1.0]) * limit
-    s = np.concatenate([ends, line_s, centre_along - root, centre_along + root], axis=1)
-    exists = np.concatenate([np.ones(ends.shape, dtype=bool), crosses, meets, meets], axis=1)
-    usable = exists & (np.abs(s) <= limit + tolerance)
-    rows, k = np.nonzero(usable)
-    points = np.clip(s[rows, k], -speed_limit[rows], speed_limit[rows])[:, None] * direction[rows]
-    best = _Best(np.zeros_like(target), np.full(len(target), np.inf))
-    best.offer(*_nearest_feasible(geometry, target, speed_limit, points, rows, tolerance))
-    return best.velocity, np.isfinite(best.distance)
+def _flat(values: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """``values`` broadcast to ``shape`` as a C-contiguous array (copied only when broadcasting)."""
+    if values.shape == shape:
+        return np.ascontiguousarray(values)
+    return np.array(np.broadcast_to(values, shape), order="C")
 
 
 def min_projection(vo: VelocityObstacles, velocity: np.ndarray, max_speed: float | np.ndarray,
@@ -743,38 +972,14 @@ def min_projection(vo: VelocityObstacles, velocity: np.ndarray, max_speed: float
     Rows with no feasible velocity get zeros and ``feasible`` False (the caller brakes).
     """
     target = _velocities(velocity, vo.num_rows, "velocity")
-    rows_count = len(target)
-    speed_limit = _speed_limits(max_speed, rows_count)
+    speed_limit = _speed_limits(max_speed, len(target))
     _check_tolerance(tolerance)
-    if direction is None:
-        speed = _length(target)
-        scale = np.minimum(1.0, speed_limit / np.where(speed > 0, speed, 1.0))
-        reference = target * scale[:, None]
-    else:
-        direction = _velocities(direction, rows_count, "direction")
-        heading_norm = _length(direction)
-        if not np.all(heading_norm > 0):
+    heading = _NO_HEADING
+    if direction is not None:
+        heading = _velocities(direction, len(target), "direction")
+        if not np.all(np.sqrt(heading[:, 0] ** 2 + heading[:, 1] ** 2) > 0):
             raise ValueError("direction: every row needs a non-zero heading")
-        direction = direction / heading_norm[:, None]
-        along = np.clip(np.einsum("ri,ri->r", target, direction), -speed_limit, speed_limit)
-        reference = along[:, None] * direction
-    needs = (_slot_depths(vo, reference) > tolerance).any(axis=1)
-    result = reference.copy()
-    feasible = np.ones(rows_count, dtype=bool)
-    rows = np.nonzero(needs)[0]
-    if len(rows):
-        sub = _Geometry.of(vo, rows)
-        if direction is None:
-            depth = sub.depths(target[rows])
-            result[rows], feasible[rows] = _project_holonomic(sub, target[rows], depth, speed_limit[rows], tolerance)
-        else:
-            result[rows], feasible[rows] = _project_on_segment(sub, target[rows], direction[rows],
-                                                               speed_limit[rows], tolerance)
-    return ProjectionResult(result, needs, feasible)
-
-
-# --------------------------------------------------------------------------------------------------
-# Sigmoid projection.
+    return _projection(vo, target, heading, speed_limit, tolerance, _MIN, 0.0)
 
 
 def sigmoid_projection(vo: VelocityObstacles, velocity: np.ndarray, max_speed: float | np.ndarray,
@@ -800,42 +1005,10 @@ def sigmoid_projection(vo: VelocityObstacles, velocity: np.ndarray, max_speed: f
     """
     if not (math.isfinite(sharpness) and sharpness > 0):
         raise ValueError(f"sharpness: must be finite and > 0, got {sharpness!r}")
-    current = _velocities(velocity, vo.num_rows, "velocity").copy()
-    speed_limit = _speed_limits(max_speed, len(current))
+    target = _velocities(velocity, vo.num_rows, "velocity")
+    speed_limit = _speed_limits(max_speed, len(target))
     _check_tolerance(tolerance)
-    projected = (_slot_depths(vo, current) > tolerance).any(axis=1)
-    for slot in range(vo.num_cones):
-        rows = np.nonzero(vo.valid[:, slot])[0]
-        cone = _disk_frame(vo.rel_pos[rows, slot], vo.radius[rows, slot], vo.time_horizon)
-        apex = vo.apex[rows, slot]
-        w = current[rows] - apex
-        axial, lateral = _axial_lateral(cone.axis, w[:, 0], w[:, 1])
-        hit = _cone_depth(cone, axial, lateral) > tolerance
-        half_width = axial * cone.sin_half / np.where(cone.overlapping, 1.0, cone.cos_half)
-        safe_half_width = np.where(half_width > 0, half_width, 1.0)
-        # v_k + (v_i - v_k) sigmoid(z) = v_j + half_width (2 sigmoid(z) - 1) u_perp, and 2 sigmoid(z) - 1 = tanh(z / 2)
-        new_lateral = half_width * np.tanh(0.5 * sharpness * lateral / safe_half_width)
-        new_lateral = np.where(cone.overlapping, lateral, new_lateral)
-        new_axial = np.where(cone.overlapping, 0.0, axial)
-        lateral_axis = np.stack([-cone.axis[:, 1], cone.axis[:, 0]], axis=1)
-        moved = apex + new_axial[:, None] * cone.axis + new_lateral[:, None] * lateral_axis
-        current[rows[hit]] = moved[hit]
-    for wall in range(vo.num_walls):
-        rows = np.nonzero(vo.wall_valid[:, wall])[0]
-        normal = vo.wall_normal[rows, wall]
-        excess = np.einsum("ri,ri->r", current[rows], normal) - vo.wall_gap[rows, wall] / vo.time_horizon
-        hit = excess > tolerance
-        current[rows[hit]] -= excess[hit, None] * normal[hit]
-    speed = _length(current)
-    current *= np.minimum(1.0, speed_limit / np.where(speed > 0, speed, 1.0))[:, None]
-    safe = ~(_slot_depths(vo, current) > tolerance).any(axis=1)
-    return ProjectionResult(current, projected, safe)
-
-
-# --------------------------------------------------------------------------------------------------
-# Builder for the env's disk robots, disk obstacles and square workspace.
-
-_WALL_NORMALS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])  # x = +b, x = -b, y = +b, y = -b
+    return _projection(vo, target, _NO_HEADING, speed_limit, tolerance, _SIGMOID, sharpness)
 
 
 def disk_and_wall_obstacles(positions: np.ndarray, velocities: np.ndarray, obstacle_centres: np.ndarray,
@@ -852,41 +1025,86 @@ def disk_and_wall_obstacles(positions: np.ndarray, velocities: np.ndarray, obsta
     ``gap = max(0, bound - robot_radius - margin - inflation - position . normal)``, valid when the
     wall is within ``sensing_radius`` of the robot centre.
     """
-    positions = np.asarray(positions, dtype=np.float64)
-    velocities = np.asarray(velocities, dtype=np.float64)
-    obstacle_centres = np.asarray(obstacle_centres, dtype=np.float64)
-    obstacle_radii = np.asarray(obstacle_radii, dtype=np.float64)
+    positions, velocities, obstacle_centres, obstacle_radii = _world_arrays(positions, velocities, obstacle_centres,
+                                                                            obstacle_radii)
+    _check_world_scalars(robot_radius, margin, bound, sensing_radius, time_horizon, inflation)
     worlds, robots, _ = positions.shape
-    obstacles = obstacle_radii.shape[1]
+    rows, cones = worlds * robots, max(robots - 1, 0) + obstacle_radii.shape[1]
+    apex, rel_pos, wall_normal = np.empty((rows, cones, 2)), np.empty((rows, cones, 2)), np.empty((rows, 4, 2))
+    radius, valid = np.empty((rows, cones)), np.empty((rows, cones), dtype=bool)
+    wall_gap, wall_valid = np.empty((rows, 4)), np.empty((rows, 4), dtype=bool)
+    _build_rows(positions, velocities, obstacle_centres, obstacle_radii, float(robot_radius), float(margin),
+                float(bound), float(sensing_radius), float(inflation), apex, rel_pos, radius, valid, wall_normal,
+                wall_gap, wall_valid)
+    return VelocityObstacles(apex, rel_pos, radius, valid, wall_normal, wall_gap, wall_valid, float(time_horizon))
+
+
+def _world_arrays(positions: np.ndarray, velocities: np.ndarray, obstacle_centres: np.ndarray,
+                  obstacle_radii: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The world-state arrays as C-contiguous float64, shapes checked (ValueError naming the array)."""
+    positions = np.ascontiguousarray(positions, dtype=np.float64)
+    velocities = np.ascontiguousarray(velocities, dtype=np.float64)
+    obstacle_centres = np.ascontiguousarray(obstacle_centres, dtype=np.float64)
+    obstacle_radii = np.ascontiguousarray(obstacle_radii, dtype=np.float64)
+    if positions.ndim != 3 or positions.shape[2] != 2:
+        raise ValueError(f"positions: expected shape (B, N, 2), got {positions.shape}")
     if velocities.shape != positions.shape:
         raise ValueError(f"velocities: expected shape {positions.shape}, got {velocities.shape}")
-    if obstacle_centres.shape != (worlds, obstacles, 2):
-        raise ValueError(f"obstacle_centres: expected shape {(worlds, obstacles, 2)}, got {obstacle_centres.shape}")
-    for name, value in (("robot_radius", robot_radius), ("margin", margin), ("sensing_radius", sensing_radius),
-                        ("inflation", inflation)):
-        if not (math.isfinite(value) and value >= 0):
-            raise ValueError(f"{name}: must be finite and >= 0, got {value!r}")
-    for name, value in (("bound", bound), ("time_horizon", time_horizon)):
-        if not (math.isfinite(value) and value > 0):
-            raise ValueError(f"{name}: must be finite and > 0, got {value!r}")
+    if obstacle_radii.ndim != 2 or obstacle_radii.shape[0] != positions.shape[0]:
+        raise ValueError(f"obstacle_radii: expected shape {(positions.shape[0], 'K')}, got {obstacle_radii.shape}")
+    expected = (positions.shape[0], obstacle_radii.shape[1], 2)
+    if obstacle_centres.shape != expected:
+        raise ValueError(f"obstacle_centres: expected shape {expected}, got {obstacle_centres.shape}")
+    return positions, velocities, obstacle_centres, obstacle_radii
 
-    slot = np.arange(robots - 1)[None, :]
-    others = slot + (slot >= np.arange(robots)[:, None])  # (N, N-1): the other robots of each robot
-    robot_rel = positions[:, others] - positions[:, :, None]
-    obstacle_rel = obstacle_centres[:, None] - positions[:, :, None]
-    rel_pos = np.concatenate([robot_rel, obstacle_rel], axis=2)
-    apex = np.concatenate([velocities[:, others], np.zeros_like(obstacle_rel)], axis=2)
-    other_radius = np.concatenate([np.full((worlds, robots, robots - 1), float(robot_radius)),
-                                   np.broadcast_to(obstacle_radii[:, None], (worlds, robots, obstacles))], axis=2)
-    radius = robot_radius + other_radius + margin + inflation
-    valid = rel_pos[..., 0] ** 2 + rel_pos[..., 1] ** 2 <= (sensing_radius + other_radius) ** 2  # |p| - r_o <= s
 
-    toward_wall = positions @ _WALL_NORMALS.T  # (B, N, 4) signed coordinate toward each wall
-    clearance = bound - robot_radius - margin - inflation
-    wall_gap = np.maximum(clearance - toward_wall, 0.0)
-    wall_valid = bound - toward_wall <= sensing_radius
-    rows, cones = worlds * robots, robots - 1 + obstacles
-    return VelocityObstacles(apex.reshape(rows, cones, 2), rel_pos.reshape(rows, cones, 2),
-                             radius.reshape(rows, cones), valid.reshape(rows, cones),
-                             np.broadcast_to(_WALL_NORMALS, (rows, 4, 2)).copy(), wall_gap.reshape(rows, 4),
-                             wall_valid.reshape(rows, 4), float(time_horizon))
+def project_world(positions: np.ndarray, velocities: np.ndarray, commanded: np.ndarray, direction: np.ndarray | None,
+                  obstacle_centres: np.ndarray, obstacle_radii: np.ndarray, robot_radius: float, margin: float,
+                  bound: float, sensing_radius: float, config: VelocityObstacleConfig,
+                  max_speed: float | np.ndarray, mode: str, inflation: float = 1e-6) -> ProjectionResult:
+    """Fused VO construction and projection for B worlds of N robots: the env's safety-layer entry point.
+
+    Same as ``disk_and_wall_obstacles(positions, velocities, obstacle_centres, obstacle_radii,
+    robot_radius, margin, bound, sensing_radius, config.time_horizon, inflation)`` followed by, on the
+    flattened commands ``commanded`` ``(B, N, 2)`` m/s:
+
+    - ``mode="min"``: ``min_projection(vo, commanded, max_speed, direction, config.tolerance)``;
+    - ``mode="sigmoid"``: ``sigmoid_projection(vo, commanded, max_speed, config.sigmoid_sharpness,
+      config.tolerance)``; with ``direction`` the output is then moved back onto each heading line,
+      ``v <- (v . d) d`` (``d`` as given), and ``feasible`` reports the safety of that velocity;
+
+    but each robot's VOs are built inside the kernel, so nothing per robot is materialised.
+    ``direction`` ``(B, N, 2)`` or None; ``max_speed`` m/s scalar or broadcastable to ``(B, N)``.
+    Returns a ``ProjectionResult`` with ``velocity`` ``(B, N, 2)``, ``projected``/``feasible`` ``(B, N)``.
+    Raises ValueError for bad shapes, scalars or modes and for non-finite arrays (stricter than the
+    builder, which masks slots whose positions are NaN).
+    """
+    if mode not in _MODES:
+        raise ValueError(f"mode: expected one of {sorted(_MODES)}, got {mode!r}")
+    positions, velocities, obstacle_centres, obstacle_radii = _world_arrays(positions, velocities, obstacle_centres,
+                                                                            obstacle_radii)
+    _check_world_scalars(robot_radius, margin, bound, sensing_radius, config.time_horizon, inflation)
+    commanded = np.ascontiguousarray(commanded, dtype=np.float64)
+    if commanded.shape != positions.shape:
+        raise ValueError(f"commanded: expected shape {positions.shape}, got {commanded.shape}")
+    if direction is None:
+        heading = np.zeros((0,) + positions.shape[1:])
+    else:
+        heading = np.ascontiguousarray(direction, dtype=np.float64)
+        if heading.shape != positions.shape:
+            raise ValueError(f"direction: expected shape {positions.shape}, got {heading.shape}")
+    worlds, robots, _ = positions.shape
+    if isinstance(max_speed, (int, float)):
+        speed_limit = np.array([float(max_speed)])  # validated in the kernel, as arrays are
+    else:
+        speed_limit = np.ascontiguousarray(np.broadcast_to(np.asarray(max_speed, dtype=np.float64),
+                                                           (worlds, robots))).reshape(-1)
+    result = ProjectionResult(np.empty((worlds, robots, 2)), np.empty((worlds, robots), dtype=bool),
+                              np.empty((worlds, robots), dtype=bool))
+    status = _project_world_rows(positions, velocities, commanded, heading, obstacle_centres, obstacle_radii,
+                                 float(robot_radius), float(margin), float(bound), float(sensing_radius),
+                                 float(inflation), float(config.time_horizon), speed_limit, float(config.tolerance),
+                                 _MODES[mode], float(config.sigmoid_sharpness), *result)
+    if status:
+        raise ValueError(_WORLD_ERRORS[status])
+    return result

@@ -22,6 +22,7 @@ from planners.velocity_obstacle import (
     is_safe,
     min_projection,
     penetration,
+    project_world,
     sigmoid_projection,
 )
 
@@ -517,3 +518,80 @@ def test_builder_single_robot_no_obstacles_and_safety_of_stationary_robots():
     assert np.allclose(result.velocity, 0.0, atol=1e-9) and result.feasible[0]
     result = min_projection(vo, np.array([[-0.3, 0.4]]), 0.5)
     assert np.allclose(result.velocity, [[-0.3, 0.0]])
+
+
+# --------------------------------------------------------------------------------------------------
+# project_world (the env's fused builder + projection)
+
+
+def random_worlds(rng: np.random.Generator, worlds: int, robots: int, obstacles: int):
+    """Crowded worlds (robots may touch or overlap) with headings and commands around a 0.5 m/s limit."""
+    positions = rng.uniform(-0.97, 0.97, (worlds, robots, 2))
+    positions[::3, 1:] = positions[::3, :1] + rng.normal(0, 0.08, (len(positions[::3]), robots - 1, 2))
+    velocities = rng.normal(0, 0.3, (worlds, robots, 2)) * (rng.random((worlds, robots, 1)) < 0.8)
+    centres = rng.uniform(-0.9, 0.9, (worlds, obstacles, 2))
+    radii = rng.uniform(0.0, 0.2, (worlds, obstacles))
+    commanded = rng.normal(0, 0.4, (worlds, robots, 2))
+    heading = rng.uniform(0, 2 * np.pi, (worlds, robots))
+    direction = np.stack([np.cos(heading), np.sin(heading)], axis=-1)
+    return positions, velocities, centres, radii, commanded, direction
+
+
+@pytest.mark.parametrize("robots, obstacles", [(1, 0), (3, 3), (5, 4), (6, 0)])
+def test_project_world_matches_builder_then_projection_bit_for_bit(robots: int, obstacles: int):
+    rng = np.random.default_rng(20 + robots + 10 * obstacles)
+    worlds = 300
+    positions, velocities, centres, radii, commanded, direction = random_worlds(rng, worlds, robots, obstacles)
+    rr, margin, bound, sensing, max_speed = 0.05, 0.01, 1.0, 0.5, 0.5
+    config = VelocityObstacleConfig(time_horizon=0.6, sigmoid_sharpness=4.0, tolerance=1e-9)
+    vo = disk_and_wall_obstacles(positions, velocities, centres, radii, rr, margin, bound, sensing, 0.6)
+    flat, flat_direction = commanded.reshape(-1, 2), direction.reshape(-1, 2)
+    per_robot_speed = rng.uniform(0.0, 0.6, (worlds, robots))
+    shape = (worlds, robots)
+    for speed in (max_speed, per_robot_speed):
+        flat_speed = np.broadcast_to(speed, shape).reshape(-1)
+        cases = {
+            ("min", False): min_projection(vo, flat, flat_speed, tolerance=config.tolerance),
+            ("min", True): min_projection(vo, flat, flat_speed, direction=flat_direction, tolerance=config.tolerance),
+            ("sigmoid", False): sigmoid_projection(vo, flat, flat_speed, 4.0, tolerance=config.tolerance),
+        }
+        sigmoid = cases["sigmoid", False].velocity
+        along = np.einsum("ri,ri->r", sigmoid, flat_direction)[:, None] * flat_direction
+        cases["sigmoid", True] = ProjectionResult(along, cases["sigmoid", False].projected, is_safe(vo, along))
+        for (mode, use_direction), expected in cases.items():
+            fused = project_world(positions, velocities, commanded, direction if use_direction else None, centres,
+                                  radii, rr, margin, bound, sensing, config, speed, mode)
+            assert fused.velocity.shape == (worlds, robots, 2) and fused.projected.shape == shape
+            assert np.array_equal(fused.velocity.reshape(-1, 2), expected.velocity), (mode, use_direction)
+            assert np.array_equal(fused.projected.reshape(-1), expected.projected), (mode, use_direction)
+            assert np.array_equal(fused.feasible.reshape(-1), expected.feasible), (mode, use_direction)
+            if robots > 1:
+                assert expected.projected.any()
+
+
+def test_project_world_rejects_bad_inputs():
+    rng = np.random.default_rng(30)
+    positions, velocities, centres, radii, commanded, direction = random_worlds(rng, 2, 3, 2)
+    config = VelocityObstacleConfig()
+
+    def call(**change):
+        args = dict(positions=positions, velocities=velocities, commanded=commanded, direction=direction,
+                    obstacle_centres=centres, obstacle_radii=radii, robot_radius=0.05, margin=0.01, bound=1.0,
+                    sensing_radius=0.2, config=config, max_speed=0.5, mode="min")
+        args.update(change)
+        return project_world(**args)
+
+    assert call().velocity.shape == (2, 3, 2)
+    for change, message in ((dict(mode="exact"), "mode"), (dict(commanded=commanded[:, :2]), "commanded"),
+                            (dict(direction=direction[:1]), "direction"),
+                            (dict(velocities=velocities[0]), "velocities"),
+                            (dict(obstacle_centres=centres[:, :1]), "obstacle_centres"),
+                            (dict(bound=0.0), "bound"), (dict(margin=-1.0), "margin"),
+                            (dict(commanded=np.full_like(commanded, np.nan)), "commanded"),
+                            (dict(direction=np.zeros_like(direction)), "heading"),
+                            (dict(obstacle_radii=-radii), "obstacle"), (dict(max_speed=-1.0), "max_speed"),
+                            (dict(max_speed=np.array([0.5, np.inf, 0.5])), "max_speed")):
+        with pytest.raises(ValueError, match=message):
+            call(**change)
+    # a zero heading only matters to the min projection (the sigmoid output is multiplied by it)
+    assert not call(direction=np.zeros_like(direction), mode="sigmoid").velocity.any()
