@@ -117,6 +117,13 @@ class CaptPolicy(Policy):
     """
 
     name = "capt"
+
+    @classmethod
+    def not_applicable(cls, config: WorldConfig) -> str | None:
+        """CAPT plans obstacle-free scenes only."""
+        if config.obstacles:
+            return f"CAPT is not applicable: the workspace has {config.obstacles} obstacles"
+        return None
     safety = "none"
 
     def __init__(self, speed_fraction: float = 0.9, tracker: TrackerConfig = TrackerConfig()) -> None:

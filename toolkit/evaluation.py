@@ -1,0 +1,153 @@
+"""The small batched evaluation loop: run ``E`` seeded episodes of a ``Policy`` in a ``World``.
+
+Episode ``i`` of an evaluation with base seed ``s`` is fully determined by ``(s, i)``: its scenario is
+sampled from ``numpy.random.default_rng(s + i)`` and its actuator noise key is ``episode_keys(s, E)[i]``
+(independent of ``E`` and of the batch it runs in). Training draws its scenarios from one generator
+seeded with the run seed, so the held-out stream ``EVAL_SEED + i`` (``EVAL_SEED = 10_000``) never
+coincides with training episodes.
+
+Outcome of an episode (``EvaluationResult``): *success* when every goal is covered (``phi^T phi = I``)
+within ``episode_length`` steps with no collision before that; *time to goal* ``= steps * dt`` at the first
+success (NaN otherwise); *collisions* the number of new contacts (pairs) before the episode ended.
+The world is built with ``safety = policy.safety`` unless ``safety`` is given.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from envs.config import WorldConfig
+from envs.scenario import Scenario, sample_scenarios
+from envs.world import World, episode_keys
+from toolkit.policy import Policy
+
+EVAL_SEED = 10_000
+
+
+@dataclass
+class EvaluationResult:
+    """Per-episode outcomes ``(E,)`` and their summary."""
+
+    seeds: np.ndarray  # int, scenario seed of each episode
+    success: np.ndarray  # bool
+    time_to_goal: np.ndarray  # float s, NaN where not successful
+    collisions: np.ndarray  # int, new contacts before the episode ended
+    steps: np.ndarray  # int, steps until the episode ended (success or time limit)
+    returns: np.ndarray  # float, undiscounted team return
+    covered: np.ndarray  # bool, all goals covered at some step (ignoring collisions)
+    projections: np.ndarray  # int, robot-steps whose velocity the safety projection changed
+    path_length: np.ndarray  # float m, distance travelled by all robots together
+    planning_time_s: np.ndarray  # float s, one-off planning time of the method
+    failures: list[str | None]  # planning failure reason per episode (None = none)
+    step_time_s: float = 0.0  # s spent in policy.act over all steps of all episodes
+    wall_time_s: float = 0.0
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def episodes(self) -> int:
+        return int(self.success.size)
+
+    @property
+    def success_rate(self) -> float:
+        return float(self.success.mean()) if self.success.size else float("nan")
+
+    @property
+    def mean_time_to_goal(self) -> float:
+        """Mean time to goal (s) over successful episodes (NaN if none)."""
+        return float(np.nanmean(self.time_to_goal)) if self.success.any() else float("nan")
+
+    @property
+    def collision_episodes(self) -> int:
+        return int((self.collisions > 0).sum())
+
+    def summary(self) -> dict[str, float]:
+        return {"episodes": self.episodes, "success_rate": self.success_rate,
+                "mean_time_to_goal": self.mean_time_to_goal, "collisions": int(self.collisions.sum()),
+                "collision_episodes": self.collision_episodes, "coverage_rate": float(self.covered.mean()),
+                "mean_return": float(self.returns.mean()), "wall_time_s": self.wall_time_s}
+
+
+def evaluation_scenarios(config: WorldConfig, seeds: np.ndarray) -> Scenario:
+    """One scenario per seed, each from its own generator (so episode ``i`` does not depend on ``E``)."""
+    return Scenario.concatenate([sample_scenarios(config, np.random.default_rng(int(s)), 1) for s in seeds])
+
+
+def evaluate(policy: Policy, config: WorldConfig, episodes: int = 500, seed: int = EVAL_SEED,
+             num_envs: int | None = None, safety: str | None = None, first_episode: int = 0) -> EvaluationResult:
+    """Run episodes ``first_episode .. first_episode + episodes - 1`` of the evaluation ``seed``
+    (episode ``i`` uses scenario seed ``seed + i``), at most ``num_envs`` (default 250) at once."""
+    if episodes < 1:
+        raise ValueError(f"episodes: must be >= 1, got {episodes}")
+    if first_episode < 0:
+        raise ValueError(f"first_episode: must be >= 0, got {first_episode}")
+    config = config.replace(safety=safety or policy.safety)
+    batch = min(episodes, num_envs or 250)
+    all_seeds = seed + first_episode + np.arange(episodes, dtype=np.int64)
+    keys = episode_keys(seed, first_episode + episodes)[first_episode:]
+    parts: list[dict[str, Any]] = []
+    start = time.perf_counter()
+    world: World | None = None
+    for first in range(0, episodes, batch):
+        ids = np.arange(first, min(first + batch, episodes))
+        if world is None or world.num_envs != ids.size:
+            world = World(config, num_envs=ids.size)
+        parts.append(_run_batch(policy, world, all_seeds[ids], keys[ids]))
+    merged: dict[str, Any] = {name: np.concatenate([p[name] for p in parts]) for name in parts[0]
+                              if name not in ("failures", "step_time_s")}
+    return EvaluationResult(seeds=all_seeds, failures=[f for p in parts for f in p["failures"]],
+                            step_time_s=sum(p["step_time_s"] for p in parts), wall_time_s=time.perf_counter() - start,
+                            info={"safety": config.safety, "seed": seed}, **merged)
+
+
+def merge_results(results: list[EvaluationResult]) -> EvaluationResult:
+    """Concatenate shards of one evaluation (in episode order), e.g. from several worker processes."""
+    arrays = ("seeds", "success", "time_to_goal", "collisions", "steps", "returns", "covered", "projections",
+              "path_length", "planning_time_s")
+    return EvaluationResult(**{name: np.concatenate([getattr(r, name) for r in results]) for name in arrays},
+                            failures=[f for r in results for f in r.failures],
+                            step_time_s=sum(r.step_time_s for r in results),
+                            wall_time_s=max(r.wall_time_s for r in results), info=dict(results[0].info))
+
+
+def _run_batch(policy: Policy, world: World, seeds: np.ndarray, keys: np.ndarray) -> dict[str, Any]:
+    c = world.config
+    b = world.num_envs
+    world.reset(scenarios=evaluation_scenarios(c, seeds), noise_keys=keys)
+    policy.reset(world, seeds)
+    active = np.ones(b, dtype=bool)
+    success = np.zeros(b, dtype=bool)
+    covered = np.zeros(b, dtype=bool)
+    collisions = np.zeros(b, dtype=np.int64)
+    steps = np.zeros(b, dtype=np.int64)
+    returns = np.zeros(b)
+    time_to_goal = np.full(b, np.nan)
+    projections = np.zeros(b, dtype=np.int64)
+    path_length = np.zeros(b)
+    step_time_s = 0.0
+    for t in range(1, c.episode_length + 1):
+        before = world.positions.copy()
+        tic = time.perf_counter()
+        actions = policy.act(world)
+        step_time_s += time.perf_counter() - tic
+        result = world.step(actions)
+        projections[active] += result.projected[active].sum(axis=1)
+        path_length[active] += np.linalg.norm(world.positions - before, axis=-1).sum(axis=1)[active]
+        collisions[active] += result.collisions[active]
+        returns[active] += result.rewards[active]
+        steps[active] = t
+        reached = active & result.success
+        covered |= reached
+        won = reached & (collisions == 0)
+        success |= won
+        time_to_goal[won] = t * c.dt
+        active &= ~result.success
+        if not active.any():
+            break
+    return {"success": success, "time_to_goal": time_to_goal, "collisions": collisions, "steps": steps,
+            "returns": returns, "covered": covered, "projections": projections, "path_length": path_length,
+            "planning_time_s": np.asarray(policy.planning_time_s, dtype=float).reshape(b),
+            "failures": list(policy.failures()), "step_time_s": step_time_s}
