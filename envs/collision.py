@@ -27,10 +27,28 @@ class Contacts(NamedTuple):
         """(B, N) bool: robot involved in any contact."""
         return self.robot_robot.any(axis=2) | self.robot_obstacle.any(axis=2) | self.robot_wall
 
-    def count(self) -> np.ndarray:
-        """(B,) int: number of pairs in contact (each robot pair once, walls once per robot)."""
-        return (self.robot_robot.sum(axis=(1, 2)) // 2 + self.robot_obstacle.sum(axis=(1, 2))
-                + self.robot_wall.sum(axis=1))
+    def count(self, previous: "Contacts | None" = None) -> np.ndarray:
+        """(B,) int: pairs in contact (each robot pair once, walls once per robot); with ``previous``,
+        only the pairs that were not in contact in ``previous`` (new contacts, i.e. collision events)."""
+        counts = np.zeros(self.robot_wall.shape[0], dtype=np.int64)
+        _count_contacts(*self, *(self if previous is None else previous), previous is not None, counts)
+        return counts
+
+
+@njit(cache=True)
+def _count_contacts(robot_robot: np.ndarray, robot_obstacle: np.ndarray, robot_wall: np.ndarray,
+                    before_robot: np.ndarray, before_obstacle: np.ndarray, before_wall: np.ndarray,
+                    new_only: bool, counts: np.ndarray) -> None:
+    n, k = robot_obstacle.shape[1], robot_obstacle.shape[2]
+    for b in range(robot_wall.shape[0]):
+        total = 0
+        for i in range(n):
+            for j in range(i + 1, n):
+                total += robot_robot[b, i, j] and not (new_only and before_robot[b, i, j])
+            for o in range(k):
+                total += robot_obstacle[b, i, o] and not (new_only and before_obstacle[b, i, o])
+            total += robot_wall[b, i] and not (new_only and before_wall[b, i])
+        counts[b] = total
 
 
 @njit(cache=True, inline="always")

@@ -132,11 +132,7 @@ class World:
                                  self.obstacle_centres, self.obstacle_radii)
         displacement = safe.velocity * c.dt
         contacts = safe.contacts
-        previous = self._contacts
-        if previous is None:
-            new_contacts = contacts.count()
-        else:
-            new_contacts = Contacts(*(now & ~before for now, before in zip(contacts, previous))).count()
+        new_contacts = contacts.count(previous=self._contacts)
         self._contacts = contacts
         limit = c.bound - c.robot_radius
         self.positions = np.clip(self.positions + displacement, -limit, limit)  # walls are solid (safety=none)
