@@ -129,7 +129,7 @@ def save_checkpoint(directory: str | Path, model: Mapping[str, torch.Tensor], me
         files[REPLAY_FILE] = _tensor_bytes({k: v.detach().cpu() for k, v in replay.items()})
     full_meta = {"format": FORMAT_VERSION, **dict(meta), "versions": versions(),
                  "files": {name: _sha256(data) for name, data in files.items()}}
-    meta_text = json.dumps(full_meta, indent=2, sort_keys=True, default=_json_default)
+    meta_text = json.dumps(json_safe(full_meta), indent=2, sort_keys=True, default=_json_default, allow_nan=False)
     for name, data in files.items():
         atomic_write_bytes(directory / name, data)
     for stale in (TRAINING_FILE, REPLAY_FILE):  # an older checkpoint's optional files no longer apply
@@ -137,6 +137,19 @@ def save_checkpoint(directory: str | Path, model: Mapping[str, torch.Tensor], me
             (directory / stale).unlink()
     atomic_write_text(directory / META_FILE, meta_text + "\n")
     return directory
+
+
+def json_safe(value: Any) -> Any:
+    """``value`` with non-finite floats replaced by ``None`` (strict JSON has no NaN/inf)."""
+    import math
+
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    return value
 
 
 def _json_default(value: Any) -> Any:

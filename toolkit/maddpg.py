@@ -27,9 +27,11 @@ Design choices (documented here once):
 - Exploration: uniform random actions until ``learning_starts`` transitions are stored, then Gaussian
   noise with a standard deviation decaying linearly from ``noise_start`` to ``noise_end`` over the first
   ``exploration_fraction`` of the run.
-- Learning rate: the openai/maddpg reference uses Adam 1e-2 with 64 units on simple_spread. On this world
-  1e-2 was unstable in our short tuning runs (critic divergence); ``1e-3`` for both actor and critic
-  trained well, so it is the default (see the run notes in ``toolkit/configs/marl-rvo.yaml``).
+- Learning rate: the openai/maddpg reference uses Adam 1e-2 with 64 units on simple_spread. In our 1M-step
+  tuning runs on this world 1e-2 learned about as fast as ``1e-3``; we keep ``1e-3`` for actor and critic,
+  the usual DDPG value and the safer one for long runs (notes in ``toolkit/configs/marl-rvo.yaml``).
+- Optional potential-based shaping (``shaping_weight``, off by default, on in the shipped YAMLs): see
+  ``coverage_potential``.
 - As in openai/maddpg, the actor loss adds ``actor_reg * mean(pre_tanh^2)`` so the tanh does not saturate.
 - Update ratio: every ``train_every`` batched world steps, ``updates_per_step`` gradient rounds; one round
   samples one minibatch, updates all critics, then all actors (each against its updated critic), then
@@ -66,6 +68,7 @@ class MADDPGConfig:
     grad_clip: float = 0.5  # max gradient norm per network, *ref*
     actor_reg: float = 1e-3  # weight of mean(pre_tanh^2) in the actor loss, *ref*
     reward_scale: float = 1.0  # rewards are multiplied by this in the Bellman target
+    shaping_weight: float = 0.0  # potential-based shaping (see coverage_potential); 0 = the paper's reward only
     noise_start: float = 0.3  # Gaussian exploration std on actions in [-1, 1]
     noise_end: float = 0.05
     exploration_fraction: float = 0.5  # of total timesteps over which the std decays linearly
@@ -90,7 +93,7 @@ class MADDPGConfig:
         for name in ("actor_lr", "critic_lr", "grad_clip", "reward_scale"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}: must be > 0, got {getattr(self, name)}")
-        for name in ("noise_start", "noise_end", "actor_reg", "learning_starts"):
+        for name in ("noise_start", "noise_end", "actor_reg", "learning_starts", "shaping_weight"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
         if not 0.0 <= self.exploration_fraction <= 1.0:
@@ -330,6 +333,22 @@ class MADDPG(nn.Module):
 
 
 # --- the training loop ---------------------------------------------------------------------------
+def coverage_potential(world: World) -> np.ndarray:
+    """``Phi(s) = -sum_j (|p_i* - g_j| + D_c(i*, j))`` ``(B,)``, ``i*`` the robot nearest to goal ``j``.
+
+    The sum over goals of the coverage metric of the paper's ``phi`` (Euclidean + cosine distance). Used for
+    potential-based shaping ``F = gamma Phi(s') - Phi(s)`` (Ng et al., 1999), which leaves the optimal
+    policies of the paper's reward unchanged. Why it helps: the paper's ``r_D = -max_j min_i d_ij`` only
+    rewards the robot at the worst-covered goal, so once the robots hover at equal distances no single
+    robot's move changes the reward (a plateau we hit in tuning); the summed potential credits each
+    robot's own progress towards the goal it is nearest to.
+    """
+    distance = world.goal_distances()  # (B, robots, goals)
+    nearest = distance.argmin(axis=1)  # (B, goals)
+    heading = np.take_along_axis(world.heading_distances(), nearest[:, None, :], axis=1)[:, 0]
+    return -(distance.min(axis=1) + heading).sum(axis=1)
+
+
 class MADDPGTrainer:
     """Collects experience from one batched ``World`` and trains ``MADDPG`` on it.
 
@@ -368,11 +387,22 @@ class MADDPGTrainer:
         actions = self.agent.act(obs)
         return np.clip(actions + self.noise_std() * self.rng.standard_normal(actions.shape), -1.0, 1.0)
 
+    def _step_and_store(self, actions: np.ndarray) -> Any:
+        """Step the world with the raw actions and store the transitions (shaped rewards if enabled)."""
+        shaping = self.config.shaping_weight
+        potential = coverage_potential(self.world) if shaping else None
+        result = self.world.step(actions)
+        rewards = result.rewards
+        if shaping:  # Phi(terminal) = 0 keeps the shaping policy-invariant in episodic tasks
+            after = np.where(result.terminated, 0.0, coverage_potential(self.world))
+            rewards = rewards + shaping * (self.config.gamma * after - potential)
+        self.buffer.add(self.obs, actions, rewards, result.observations, result.terminated)
+        return result
+
     def collect(self) -> None:
         """One batched world step: act, store transitions, reset finished environments."""
         actions = self.explore(self.obs)
-        result = self.world.step(actions)
-        self.buffer.add(self.obs, actions, result.rewards, result.observations, result.terminated)
+        result = self._step_and_store(actions)
         self.steps += self.world.num_envs
         self._episode_return += result.rewards
         self._episode_length += 1
@@ -398,11 +428,15 @@ class MADDPGTrainer:
                 self.last_metrics = self.agent.update(self.buffer.sample(c.batch_size, self.sampler))
 
     def learn(self, total_timesteps: int, hook: Callable[["MADDPGTrainer"], None] | None = None) -> None:
-        self.total_timesteps = total_timesteps
+        self.total_timesteps = max(total_timesteps, self.total_timesteps)
         while self.steps < total_timesteps:
             self.train_step()
             if hook is not None:
                 hook(self)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Deterministic team action ``(B, N, A)`` (no exploration noise), for evaluation."""
+        return self.agent.act(obs).astype(np.float64)
 
     # checkpoint support
     def model_state(self) -> dict[str, torch.Tensor]:
@@ -443,8 +477,7 @@ class MADDPGTrainer:
         while self.buffer.size < min(transitions, self.config.buffer_size):
             actions = np.clip(self.agent.act(self.obs) + self.noise_std() * self.rng.standard_normal(
                 self.obs.shape[:2] + (self.world.action_dim,)), -1.0, 1.0)
-            result = self.world.step(actions)
-            self.buffer.add(self.obs, actions, result.rewards, result.observations, result.terminated)
+            result = self._step_and_store(actions)
             done = np.flatnonzero(result.terminated | result.truncated)
             self.obs = result.observations if not done.size else self.world.reset(env_ids=done)
 

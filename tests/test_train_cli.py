@@ -1,0 +1,198 @@
+"""The training CLI end to end (tiny runs in-process), checkpoints, resume, determinism, errors."""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from envs.config import WorldConfig
+from envs.world import World
+from toolkit import train
+from toolkit.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from toolkit.evaluation import evaluate
+from toolkit.policy import make_policy
+
+torch.set_num_threads(1)
+ROOT = Path(__file__).resolve().parents[1]
+# Tiny settings: 20-step episodes, 8 envs, small networks and batches, a few evaluation episodes.
+TINY = ["--num-envs", "8", "--eval-every", "160", "--eval-episodes", "4", "--no-progress",
+        "--set", "test_episodes=4", "--set", "world.episode_length=20", "--set", "checkpoint_every=160"]
+MADDPG_TINY = TINY + ["--set", "hidden=16", "--set", "batch_size=32", "--set", "learning_starts=64"]
+CPPO_TINY = TINY + ["--set", "n_steps=16", "--set", "batch_size=64", "--set", "n_epochs=1", "--set", "net_arch=[16, 16]"]
+
+
+def run(method: str, out: Path, timesteps: int, *extra: str) -> int:
+    tiny = CPPO_TINY if method == "cppo" else MADDPG_TINY
+    return train.main([method, "--timesteps", str(timesteps), "--out", str(out), *tiny, *extra])
+
+
+def evaluations(out: Path) -> list[dict[str, str]]:
+    with open(out / "evaluations.csv") as handle:
+        return list(csv.DictReader(handle))
+
+
+@pytest.mark.parametrize("method", ["marl", "marl-rvo", "cppo"])
+def test_short_training_run_writes_a_checkpoint_that_loads_and_acts(method: str, tmp_path: Path) -> None:
+    out = tmp_path / method
+    steps = 256 if method == "cppo" else 320  # PPO collects whole rollouts of 16 x 8 transitions
+    assert run(method, out, steps) == 0
+    for name in ("config.yaml", "command.txt", "versions.json", "evaluations.csv", "results.json",
+                 "latest/model.pt", "latest/meta.json", "best/model.pt"):
+        assert (out / name).is_file(), name
+    assert list((out / "tb").iterdir()), "no TensorBoard event files"
+    rows = evaluations(out)
+    assert [r["split"] for r in rows] == ["val", "val", "test", "test"]
+    assert all(0.0 <= float(r["success_rate"]) <= 1.0 for r in rows)
+    meta = json.loads((out / "latest" / "meta.json").read_text())
+    assert meta["method"] == method and meta["steps"] == steps and meta["world"]["robots"] == 3
+    assert meta["command"].startswith(f"python -m toolkit.train {method}")
+
+    policy = make_policy(method, checkpoint=out)
+    world_config = WorldConfig(episode_length=20)
+    world = World(world_config.replace(safety=policy.safety), num_envs=2)
+    world.reset(seed=1)
+    policy.reset(world, np.array([1, 2]))
+    actions = policy.act(world)
+    assert actions.shape == (2, 3, 3) and np.isfinite(actions).all() and np.abs(actions).max() <= 1.0
+    assert np.array_equal(actions, policy.act(world))  # deterministic
+    result = evaluate(policy, world_config, episodes=3)
+    assert result.info["safety"] == policy.safety
+
+
+def test_same_seed_same_run_gives_identical_parameters(tmp_path: Path) -> None:
+    run("marl-rvo", tmp_path / "a", 240, "--seed", "3")
+    run("marl-rvo", tmp_path / "b", 240, "--seed", "3")
+    run("marl-rvo", tmp_path / "c", 240, "--seed", "4")
+    a, b, c = (load_checkpoint(tmp_path / x / "latest").model for x in "abc")
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    assert any(not torch.equal(a[k], c[k]) for k in a)
+
+
+def test_resume_continues_the_step_counter_and_optimizer_state(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    assert run("marl-rvo", out, 160) == 0
+    first = load_checkpoint(out / "latest", training=True)
+    assert first.meta["steps"] == 160
+    with pytest.raises(SystemExit, match="--resume"):
+        run("marl-rvo", out, 320)  # the folder holds a run: refuse to overwrite it
+    assert train.main(["marl-rvo", "--out", str(out), "--resume", "--timesteps", "320", "--no-progress"]) == 0
+    second = load_checkpoint(out / "latest", training=True)
+    assert second.meta["steps"] == 320
+    assert second.training["updates"] > first.training["updates"]
+    assert second.meta["wall_time_s"] >= first.meta["wall_time_s"]
+    steps = [int(r["step"]) for r in evaluations(out) if r["split"] == "val"]
+    assert steps == sorted(steps) and steps[-1] == 320
+    lines = (out / "command.txt").read_text().splitlines()
+    assert lines[-1].endswith("--resume --timesteps 320 --no-progress") and "# resumed" in lines
+    with pytest.raises(SystemExit, match="robots"):
+        train.main(["marl-rvo", "--out", str(out), "--resume", "--robots", "4", "--timesteps", "480"])
+
+
+def test_resume_of_cppo_continues_the_step_counter(tmp_path: Path) -> None:
+    out = tmp_path / "cppo"
+    assert run("cppo", out, 128) == 0
+    assert train.main(["cppo", "--out", str(out), "--resume", "--timesteps", "256", "--no-progress"]) == 0
+    assert load_checkpoint(out / "latest").meta["steps"] == 256
+
+
+def test_ctrl_c_saves_the_latest_checkpoint_and_exits_cleanly(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from toolkit.maddpg import MADDPGTrainer
+
+    original = MADDPGTrainer.train_step
+
+    def interrupted(self: MADDPGTrainer) -> None:
+        if self.steps >= 96:
+            raise KeyboardInterrupt
+        original(self)
+
+    monkeypatch.setattr(MADDPGTrainer, "train_step", interrupted)
+    out = tmp_path / "run"
+    assert run("marl", out, 10_000) == train.INTERRUPTED
+    assert load_checkpoint(out / "latest").meta["steps"] == 96
+
+
+def test_sigint_in_a_subprocess_saves_and_exits_with_130(tmp_path: Path) -> None:
+    import signal
+    import time
+
+    out = tmp_path / "run"
+    command = [sys.executable, "-m", "toolkit.train", "marl", "--timesteps", "100000000", "--out", str(out), *MADDPG_TINY,
+               "--set", "eval_every=0"]
+    process = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    deadline = time.time() + 60
+    while not (out / "command.txt").exists() and time.time() < deadline:
+        time.sleep(0.2)
+    time.sleep(1.0)
+    process.send_signal(signal.SIGINT)
+    output, _ = process.communicate(timeout=60)
+    assert process.returncode == 130, output
+    assert "interrupted at step" in output and "Traceback" not in output
+    assert load_checkpoint(out / "latest").meta["steps"] > 0
+
+
+def test_checkpoint_round_trip_and_clear_errors(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    run("marl-rvo", out, 160)
+    checkpoint = load_checkpoint(out / "latest", method="marl-rvo", world_config=WorldConfig(episode_length=20), training=True)
+    copy = tmp_path / "copy"
+    save_checkpoint(copy, checkpoint.model, {k: v for k, v in checkpoint.meta.items() if k not in ("files", "versions", "format")},
+                    training=checkpoint.training)
+    again = load_checkpoint(copy, training=True)
+    assert all(torch.equal(checkpoint.model[k], again.model[k]) for k in checkpoint.model)
+    assert again.meta["steps"] == checkpoint.meta["steps"]
+    assert not list(copy.glob(".*.tmp"))  # atomic writes leave no temporaries
+
+    with pytest.raises(CheckpointError, match="robots=3.*robots=4"):
+        load_checkpoint(copy, world_config=WorldConfig(robots=4))
+    world = World(WorldConfig(robots=4, obstacles=3), num_envs=1)
+    world.reset(seed=0)
+    with pytest.raises(CheckpointError, match="robots"):
+        make_policy("marl-rvo", checkpoint=copy).reset(world, np.zeros(1, dtype=np.int64))
+    with pytest.raises(CheckpointError, match="method 'marl-rvo', not 'cppo'"):
+        make_policy("cppo", checkpoint=copy)
+
+    corrupt = tmp_path / "corrupt"
+    shutil.copytree(copy, corrupt)
+    data = bytearray((corrupt / "model.pt").read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    (corrupt / "model.pt").write_bytes(bytes(data))
+    with pytest.raises(CheckpointError, match="model.pt is corrupt"):
+        load_checkpoint(corrupt)
+    (corrupt / "meta.json").write_text("{not json")
+    with pytest.raises(CheckpointError, match="meta.json is corrupt"):
+        load_checkpoint(corrupt)
+    with pytest.raises(FileNotFoundError):
+        load_checkpoint(tmp_path / "nowhere")
+
+    # a tensor of the wrong shape (e.g. another hidden size) is reported by name
+    model = dict(checkpoint.model)
+    model["actors.nets.0.0.weight"] = torch.zeros(3, 3)
+    bad = tmp_path / "bad"
+    save_checkpoint(bad, model, {k: v for k, v in checkpoint.meta.items() if k not in ("files", "versions", "format")})
+    with pytest.raises(CheckpointError, match=r"actors.nets.0.0.weight|nets.0.0.weight.*shape"):
+        make_policy("marl-rvo", checkpoint=bad)
+
+
+def test_config_overrides_and_errors() -> None:
+    config = train.load_config("marl-rvo")
+    assert config["algo"]["actor_lr"] == pytest.approx(1e-3) and isinstance(config["algo"]["actor_lr"], float)
+    train.apply_override(config, "hidden=32")
+    train.apply_override(config, "world.reward.heading_weight=0.5")
+    train.apply_override(config, "actor_lr=1e-4")
+    train.apply_override(config, "episode_length=50")
+    assert config["algo"]["hidden"] == 32 and config["algo"]["actor_lr"] == pytest.approx(1e-4)
+    assert config["world"]["reward"]["heading_weight"] == 0.5 and config["world"]["episode_length"] == 50
+    with pytest.raises(SystemExit, match="unknown key"):
+        train.apply_override(config, "hiden=3")
+    with pytest.raises(SystemExit, match="unknown MADDPG parameter"):
+        train.build_trainer(config | {"algo": {"nope": 1}}, WorldConfig())
+    train_world, eval_world = train.world_configs(config)
+    assert (train_world.safety, eval_world.safety) == ("sigmoid", "min")

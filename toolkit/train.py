@@ -1,0 +1,465 @@
+"""Train MARL, MARL+RVO or C-PPO.
+
+    python -m toolkit.train {marl,marl-rvo,cppo} [--robots N] [--obstacles K] [--dynamics {holonomic,unicycle}]
+        [--seed S] [--timesteps T] [--out DIR] [--config YAML] [--set key=value ...] [--resume]
+        [--eval-every STEPS] [--eval-episodes E] [--num-envs B] [--time-limit MINUTES] [--no-progress]
+
+Configuration: ``toolkit/configs/<method>.yaml`` (or ``--config``), then the flags, then ``--set`` (dotted
+keys into the YAML: ``algo.hidden=64``, ``world.reward.heading_weight=0.5``, ``eval_every=50000``; a bare
+key is looked up at the top level, then in ``algo``, then in ``world``). Timesteps are environment
+transitions (``B`` per batched world step).
+
+The run folder ``DIR`` (default ``runs/<method>_N<N>_K<K>_<dynamics>_s<seed>``) holds ``config.yaml`` (the
+resolved configuration), ``command.txt`` (every command that trained into it), ``versions.json``, the
+TensorBoard logs (``tb/``), ``evaluations.csv``, the checkpoints ``latest/`` and ``best/`` (atomic writes,
+``toolkit/checkpoint.py``) and, at the end, ``results.json``.
+
+Evaluation (``toolkit/evaluation.py``) runs with the method's inference safety (``eval_safety``):
+- periodic *validation* every ``eval_every`` transitions on ``eval_episodes`` episodes of the stream
+  ``eval_seed + i`` (default 20000 + i); the best validation success rate (ties: shorter time to goal,
+  then higher mean return) becomes ``best/``;
+- a final *test* of ``latest/`` and ``best/`` on ``test_episodes`` episodes of ``test_seed + i`` (default
+  500 episodes of 10000 + i). Training scenarios come from the run seed's own generator, so neither stream
+  is trained on.
+
+Ctrl-C (SIGINT) or SIGTERM: the latest checkpoint is saved and the command exits with status 130.
+``--resume`` continues from ``DIR/latest`` with the saved configuration (``--set``, ``--timesteps`` and the
+evaluation flags may change it): networks, optimizer states, the step counter and the generators are
+restored. The replay buffer is restored only if it was saved (``algo.save_replay: true``); otherwise it
+refills with ``learning_starts`` transitions of the restored policy before updates resume. The environments
+restart on new scenarios, so a resumed run is reproducible but not bit-identical to an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import csv
+import json
+import math
+import os
+import shlex
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from envs.config import WorldConfig
+from toolkit.checkpoint import (CheckpointError, atomic_write_text, json_safe, load_checkpoint, read_meta,
+                                save_checkpoint, versions)
+from toolkit.evaluation import EvaluationResult, evaluate
+
+METHODS: tuple[str, ...] = ("marl", "marl-rvo", "cppo")
+CONFIG_DIR = Path(__file__).resolve().parent / "configs"
+RUN_KEYS: tuple[str, ...] = ("method", "algorithm", "train_safety", "eval_safety", "timesteps", "eval_every",
+                             "eval_episodes", "eval_seed", "test_episodes", "test_seed", "checkpoint_every",
+                             "log_every", "world", "algo")
+CSV_FIELDS: tuple[str, ...] = ("step", "wall_time_s", "split", "checkpoint", "episodes", "success_rate",
+                               "mean_time_to_goal", "collisions", "collision_episodes", "coverage_rate",
+                               "mean_return", "eval_time_s")
+INTERRUPTED = 130
+
+
+# --- configuration ---------------------------------------------------------------------------------
+def load_config(method: str, path: str | Path | None = None) -> dict[str, Any]:
+    """The YAML defaults of ``method`` (or the file ``path``), validated."""
+    path = Path(path) if path else CONFIG_DIR / f"{method}.yaml"
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError) as error:
+        raise SystemExit(f"config {path}: cannot read ({error})") from None
+    if not isinstance(data, dict):
+        raise SystemExit(f"config {path}: expected a mapping at the top level")
+    data = _numbers(data)
+    unknown = sorted(set(data) - set(RUN_KEYS))
+    if unknown:
+        raise SystemExit(f"config {path}: unknown key(s) {unknown}; valid: {list(RUN_KEYS)}")
+    if data.get("method", method) != method:
+        raise SystemExit(f"config {path}: is for method {data['method']!r}, not {method!r}")
+    data.setdefault("world", {})
+    data.setdefault("algo", {})
+    return data
+
+
+def _numbers(value: Any) -> Any:
+    """YAML 1.1 reads ``1e-3`` as a string: turn numeric-looking strings back into numbers."""
+    if isinstance(value, dict):
+        return {k: _numbers(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_numbers(v) for v in value]
+    if isinstance(value, str):
+        for kind in (int, float):
+            try:
+                return kind(value)
+            except ValueError:
+                pass
+    return value
+
+
+def apply_override(config: dict[str, Any], assignment: str) -> None:
+    """Apply one ``key=value`` (``--set``); the value is parsed as YAML."""
+    key, sep, text = assignment.partition("=")
+    if not sep or not key:
+        raise SystemExit(f"--set {assignment!r}: expected key=value")
+    value = _numbers(yaml.safe_load(text)) if text.strip() else None
+    path = key.split(".")
+    if len(path) == 1 and path[0] not in RUN_KEYS:
+        from toolkit.cppo import CPPOConfig
+        from toolkit.maddpg import MADDPGConfig
+
+        algo_fields = MADDPGConfig.__dataclass_fields__ if config.get("algorithm") == "maddpg" else CPPOConfig.__dataclass_fields__
+        if path[0] in algo_fields:
+            path = ["algo", path[0]]
+        elif path[0] in WorldConfig.__dataclass_fields__:
+            path = ["world", path[0]]
+        else:
+            raise SystemExit(f"--set {key}: unknown key; use one of {list(RUN_KEYS)}, an algo.* or a world.* field")
+    if path[0] not in RUN_KEYS:
+        raise SystemExit(f"--set {key}: unknown top-level key {path[0]!r}; valid: {list(RUN_KEYS)}")
+    node = config
+    for part in path[:-1]:
+        node = node.setdefault(part, {})
+        if not isinstance(node, dict):
+            raise SystemExit(f"--set {key}: {part!r} is not a mapping")
+    node[path[-1]] = value
+
+
+def world_configs(config: dict[str, Any]) -> tuple[WorldConfig, WorldConfig]:
+    """(training world, evaluation world): the same world with the two safety modes."""
+    try:
+        base = WorldConfig().replace(**copy.deepcopy(config["world"]))
+        return base.replace(safety=config["train_safety"]), base.replace(safety=config["eval_safety"])
+    except (TypeError, ValueError) as error:
+        raise SystemExit(f"world config: {error}") from None
+
+
+def build_trainer(config: dict[str, Any], world: WorldConfig):
+    """The method's trainer (``MADDPGTrainer`` or ``CPPOTrainer``) for the training world."""
+    try:
+        if config["algorithm"] == "maddpg":
+            from toolkit.maddpg import MADDPGConfig, MADDPGTrainer
+
+            return MADDPGTrainer(MADDPGConfig.from_dict(config["algo"]), world)
+        if config["algorithm"] == "ppo":
+            from toolkit.cppo import CPPOConfig, CPPOTrainer
+
+            return CPPOTrainer(CPPOConfig.from_dict(config["algo"]), world)
+    except (TypeError, ValueError) as error:
+        raise SystemExit(f"algo config: {error}") from None
+    raise SystemExit(f"algorithm: unknown {config['algorithm']!r}; valid: maddpg, ppo")
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog="python -m toolkit.train", description=__doc__.split("\n\n")[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("method", choices=METHODS)
+    parser.add_argument("--robots", type=int, help="N (default: YAML world.robots)")
+    parser.add_argument("--obstacles", type=int, help="K (default: YAML world.obstacles)")
+    parser.add_argument("--dynamics", choices=("holonomic", "unicycle"))
+    parser.add_argument("--seed", type=int, help="run seed (default 0)")
+    parser.add_argument("--timesteps", type=int, help="total environment transitions (default: YAML)")
+    parser.add_argument("--out", type=Path, help="run folder (default runs/<method>_N<N>_K<K>_<dynamics>_s<seed>)")
+    parser.add_argument("--config", type=Path, help="YAML with the method's settings (default toolkit/configs/<method>.yaml)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a config entry (repeatable)")
+    parser.add_argument("--resume", action="store_true", help="continue from DIR/latest")
+    parser.add_argument("--eval-every", type=int, help="validation period in transitions (0: only the final test)")
+    parser.add_argument("--eval-episodes", type=int, help="validation episodes")
+    parser.add_argument("--num-envs", type=int, help="B, environments stepped together")
+    parser.add_argument("--time-limit", type=float, help="stop training after this many minutes (then save and test)")
+    parser.add_argument("--no-progress", action="store_true", help="no tqdm bar")
+    return parser.parse_args(argv)
+
+
+def resolve_config(args: argparse.Namespace) -> tuple[dict[str, Any], Path]:
+    """The run's configuration and folder from the YAML (or the saved run on --resume) and the flags."""
+    if args.resume:
+        if args.out is None:
+            raise SystemExit("--resume needs --out DIR (the run folder to continue)")
+        saved = args.out / "config.yaml"
+        if not saved.is_file():
+            raise SystemExit(f"--resume: {saved} does not exist (not a run folder)")
+        config = _numbers(yaml.safe_load(saved.read_text()))
+        for flag, key in (("robots", "robots"), ("obstacles", "obstacles"), ("dynamics", "dynamics")):
+            value = getattr(args, flag)
+            if value is not None and value != config["world"].get(key):
+                raise SystemExit(f"--resume: --{flag} {value} differs from the run's {key}={config['world'].get(key)!r}")
+        if args.seed is not None and args.seed != config["algo"].get("seed"):
+            raise SystemExit(f"--resume: --seed {args.seed} differs from the run's seed {config['algo'].get('seed')}")
+        if args.num_envs is not None and args.num_envs != config["algo"].get("num_envs"):
+            raise SystemExit("--resume: --num-envs cannot change in a resumed run")
+    else:
+        config = load_config(args.method, args.config)
+        for flag in ("robots", "obstacles", "dynamics"):
+            if getattr(args, flag) is not None:
+                config["world"][flag] = getattr(args, flag)
+        config["algo"]["seed"] = args.seed if args.seed is not None else config["algo"].get("seed", 0)
+        if args.num_envs is not None:
+            config["algo"]["num_envs"] = args.num_envs
+    if config.get("method") != args.method:
+        raise SystemExit(f"run is for method {config.get('method')!r}, not {args.method!r}")
+    for flag, key in (("timesteps", "timesteps"), ("eval_every", "eval_every"), ("eval_episodes", "eval_episodes")):
+        if getattr(args, flag) is not None:
+            config[key] = getattr(args, flag)
+    for assignment in args.overrides:
+        apply_override(config, assignment)
+    w = {"robots": 3, "obstacles": 3, "dynamics": "holonomic"} | config["world"]
+    out = args.out or Path("runs") / f"{args.method}_N{w['robots']}_K{w['obstacles']}_{w['dynamics']}_s{config['algo']['seed']}"
+    return config, out
+
+
+# --- the run ---------------------------------------------------------------------------------------
+class Run:
+    """One training run: its folder, logs, evaluations and checkpoints."""
+
+    def __init__(self, config: dict[str, Any], out: Path, command: str, progress: bool) -> None:
+        from torch.utils.tensorboard import SummaryWriter
+
+        self.config, self.out, self.command = config, out, command
+        self.method = config["method"]
+        self.train_world, self.eval_world = world_configs(config)
+        self.trainer = build_trainer(config, self.train_world)
+        out.mkdir(parents=True, exist_ok=True)
+        self.writer = SummaryWriter(str(out / "tb"))
+        if hasattr(self.trainer, "set_logger"):
+            self.trainer.set_logger(str(out / "tb"))
+        self.progress = progress
+        self.start = time.perf_counter()
+        self.previous_wall = 0.0
+        self.best: tuple[float, ...] | None = None
+        self.last_eval: dict[str, Any] | None = None
+        self._last_log_steps, self._last_log_time = 0, time.perf_counter()
+
+    # bookkeeping files
+    def write_run_files(self, resumed: bool) -> None:
+        atomic_write_text(self.out / "config.yaml", yaml.safe_dump(self.config, sort_keys=False))
+        with open(self.out / "command.txt", "a") as handle:
+            handle.write(("# resumed\n" if resumed else "") + self.command + "\n")
+        info = versions()
+        try:
+            info["git_commit"] = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                                                cwd=Path(__file__).resolve().parents[1], timeout=5).stdout.strip() or None
+        except (OSError, subprocess.SubprocessError):
+            info["git_commit"] = None
+        atomic_write_text(self.out / "versions.json", json.dumps(info, indent=2) + "\n")
+
+    @property
+    def wall_time(self) -> float:
+        return self.previous_wall + time.perf_counter() - self.start
+
+    # checkpoints
+    def meta(self, evaluation: dict[str, Any] | None = None) -> dict[str, Any]:
+        t = self.trainer
+        return {"method": self.method, "algorithm": self.config["algorithm"], "world": self.train_world.to_dict(),
+                "train_safety": self.config["train_safety"], "inference_safety": self.config["eval_safety"],
+                "algo": t.config.to_dict(), "obs_dim": t.obs_dim if hasattr(t, "obs_dim") else t.world.obs_dim,
+                "action_dim": t.action_dim if hasattr(t, "action_dim") else t.world.action_dim,
+                "command": self.command, "seed": t.config.seed, "wall_time_s": round(self.wall_time, 3),
+                "steps": t.steps, "updates": getattr(getattr(t, "agent", None), "updates", None),
+                "evaluation": evaluation, "best_score": None if self.best is None else list(self.best)}
+
+    def save(self, name: str, evaluation: dict[str, Any] | None = None) -> None:
+        t = self.trainer
+        save_checkpoint(self.out / name, t.model_state(), self.meta(evaluation), training=t.training_state(),
+                        replay=t.replay_state() if name == "latest" else None)
+
+    def restore(self) -> None:
+        """Continue from ``out/latest`` (``--resume``)."""
+        checkpoint = load_checkpoint(self.out / "latest", method=self.method, world_config=self.train_world,
+                                     training=True, replay=True)
+        self.trainer.load(checkpoint.model, checkpoint.training, checkpoint.replay)
+        self.previous_wall = float(checkpoint.meta.get("wall_time_s", 0.0))
+        score = checkpoint.meta.get("best_score")
+        if score is None and (self.out / "best").is_dir():
+            score = read_meta(self.out / "best").get("best_score")
+        self.best = None if score is None else tuple(float(x) for x in score)
+
+    # evaluation
+    def evaluate(self, split: str, checkpoint: str = "current", policy: Any = None) -> EvaluationResult:
+        from toolkit.learned import CallablePolicy
+
+        c = self.config
+        episodes, seed = (c["eval_episodes"], c["eval_seed"]) if split == "val" else (c["test_episodes"], c["test_seed"])
+        policy = policy or CallablePolicy(self.trainer.act, c["eval_safety"])
+        result = evaluate(policy, self.eval_world, episodes=episodes, seed=seed, safety=c["eval_safety"])
+        summary = result.summary()
+        row = {**{k: summary[k] for k in CSV_FIELDS if k in summary}, "step": self.trainer.steps,
+               "wall_time_s": round(self.wall_time, 1), "split": split, "checkpoint": checkpoint,
+               "eval_time_s": round(result.wall_time_s, 2)}
+        path = self.out / "evaluations.csv"
+        new = not path.exists()
+        with open(path, "a", newline="") as handle:
+            writer = csv.DictWriter(handle, fieldnames=CSV_FIELDS)
+            if new:
+                writer.writeheader()
+            writer.writerow(row)
+        prefix = "eval" if split == "val" else f"test_{checkpoint}"
+        for key in ("success_rate", "mean_time_to_goal", "collisions", "coverage_rate", "mean_return"):
+            value = summary[key]
+            if not (isinstance(value, float) and math.isnan(value)):
+                self.writer.add_scalar(f"{prefix}/{key}", value, self.trainer.steps)
+        self.writer.flush()
+        self.say(f"[{split} {checkpoint}] step {self.trainer.steps}: success {summary['success_rate']:.3f} "
+                 f"time-to-goal {summary['mean_time_to_goal']:.2f} s collisions {summary['collisions']} "
+                 f"coverage {summary['coverage_rate']:.3f} return {summary['mean_return']:.1f} "
+                 f"({result.wall_time_s:.1f}s, wall {self.wall_time / 60:.1f} min)")
+        return result
+
+    def validate(self) -> None:
+        result = self.evaluate("val")
+        summary = {"step": self.trainer.steps, **result.summary()}
+        self.last_eval = summary
+        ttg = summary["mean_time_to_goal"]
+        # success rate first, then shorter time to goal, then (while nothing succeeds) higher return
+        score = (summary["success_rate"], -(ttg if not math.isnan(ttg) else 1e9), summary["mean_return"])
+        if self.best is None or score > self.best:
+            self.best = score
+            self.save("best", summary)
+
+    def say(self, message: str) -> None:
+        from tqdm import tqdm
+
+        tqdm.write(message, file=sys.stdout)
+        sys.stdout.flush()
+
+    def log_training(self) -> None:
+        t = self.trainer
+        now = time.perf_counter()
+        rate = (t.steps - self._last_log_steps) / max(now - self._last_log_time, 1e-9)
+        self._last_log_steps, self._last_log_time = t.steps, now
+        self.writer.add_scalar("time/env_steps_per_s", rate, t.steps)
+        for key, value in t.last_metrics.items():
+            self.writer.add_scalar(key, value, t.steps)
+        if hasattr(t, "noise_std"):
+            self.writer.add_scalar("train/noise_std", t.noise_std(), t.steps)
+        if t.finished:
+            for key in ("return", "length", "success", "collisions"):
+                self.writer.add_scalar(f"train/episode_{key}", float(np.mean([e[key] for e in t.finished])), t.steps)
+            t.finished.clear()
+
+    # the loop
+    def train(self, time_limit_s: float | None) -> bool:
+        """Train to ``timesteps``; returns False if stopped by the time limit."""
+        from tqdm import tqdm
+
+        c = self.config
+        total = int(c["timesteps"])
+        t = self.trainer
+        due = {"eval": _next_multiple(t.steps, c["eval_every"]), "save": _next_multiple(t.steps, c["checkpoint_every"]),
+               "log": _next_multiple(t.steps, c["log_every"])}
+        bar = tqdm(total=total, initial=t.steps, unit="step", unit_scale=True, disable=not self.progress,
+                   mininterval=1.0 if sys.stderr.isatty() else 30.0, dynamic_ncols=True)
+        state = {"shown": t.steps, "limited": False}
+        deadline = None if time_limit_s is None else time.perf_counter() + time_limit_s
+
+        class TimeLimit(Exception):
+            pass
+
+        def hook(trainer: Any) -> None:
+            steps = trainer.steps
+            bar.update(steps - state["shown"])
+            state["shown"] = steps
+            if steps >= due["log"]:
+                self.log_training()
+                due["log"] = _next_multiple(steps, c["log_every"])
+            if steps >= due["eval"]:
+                self.validate()
+                bar.set_postfix(val_success=f"{self.last_eval['success_rate']:.2f}")
+                due["eval"] = _next_multiple(steps, c["eval_every"])
+            if steps >= due["save"]:
+                self.save("latest", self.last_eval)
+                due["save"] = _next_multiple(steps, c["checkpoint_every"])
+            if deadline is not None and time.perf_counter() > deadline:
+                raise TimeLimit
+
+        try:
+            t.learn(total, hook)
+        except TimeLimit:
+            state["limited"] = True
+            self.say(f"time limit reached at step {t.steps} ({self.wall_time / 60:.1f} min)")
+        finally:
+            bar.close()
+        return not state["limited"]
+
+    def finish(self) -> dict[str, Any]:
+        """Final checkpoint, test of latest and best, ``results.json``."""
+        from toolkit.policy import make_policy
+
+        c = self.config
+        if c["eval_every"] and (self.last_eval is None or self.last_eval.get("step") != self.trainer.steps):
+            self.validate()
+        self.save("latest", self.last_eval)
+        results: dict[str, Any] = {"steps": self.trainer.steps, "wall_time_s": round(self.wall_time, 1)}
+        results["test_latest"] = self.evaluate("test", "latest").summary()
+        if (self.out / "best").is_dir():
+            best = make_policy(self.method, checkpoint=self.out / "best")
+            results["test_best"] = self.evaluate("test", "best", policy=best).summary()
+            results["best_steps"] = read_meta(self.out / "best")["steps"]
+        atomic_write_text(self.out / "results.json", json.dumps(json_safe(results), indent=2, allow_nan=False) + "\n")
+        return results
+
+    def close(self) -> None:
+        self.writer.close()
+
+
+def _next_multiple(steps: int, every: int) -> int:
+    """The next step count at which a periodic action is due; ``every <= 0`` never triggers."""
+    if not every or every <= 0:
+        return sys.maxsize
+    return (steps // every + 1) * every
+
+
+def _raise_interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = parse_args(argv)
+    config, out = resolve_config(args)
+    if not args.resume and (out / "latest" / "meta.json").exists():
+        raise SystemExit(f"{out} already holds a run (latest/ exists); use --resume to continue it or another --out")
+    command = "python -m toolkit.train " + shlex.join(argv)
+    run = Run(config, out, command, progress=not args.no_progress)
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt) if _main_thread() else None
+    try:
+        if args.resume:
+            try:
+                run.restore()
+            except (CheckpointError, FileNotFoundError) as error:
+                raise SystemExit(f"--resume: {error}") from None
+            run.say(f"resumed {out} at step {run.trainer.steps}")
+        run.write_run_files(resumed=args.resume)
+        try:
+            run.train(None if args.time_limit is None else args.time_limit * 60.0)
+        except KeyboardInterrupt:
+            run.save("latest", run.last_eval)
+            run.say(f"interrupted at step {run.trainer.steps}; saved {out / 'latest'}; continue with:\n  "
+                    f"python -m toolkit.train {args.method} --out {shlex.quote(str(out))} --resume")
+            return INTERRUPTED
+        try:
+            results = run.finish()
+        except KeyboardInterrupt:
+            run.say(f"interrupted during the final test; {out / 'latest'} is saved")
+            return INTERRUPTED
+        run.say(json.dumps(json_safe(results), indent=2))
+        return 0
+    finally:
+        run.close()
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
