@@ -69,6 +69,7 @@ class MADDPGConfig:
     actor_reg: float = 1e-3  # weight of mean(pre_tanh^2) in the actor loss, *ref*
     reward_scale: float = 1.0  # rewards are multiplied by this in the Bellman target
     shaping_weight: float = 0.0  # potential-based shaping (see coverage_potential); 0 = the paper's reward only
+    shaping_potential: str = "nearest"  # "nearest" (coverage_potential) or "assignment" (assignment_potential)
     noise_start: float = 0.3  # Gaussian exploration std on actions in [-1, 1]
     noise_end: float = 0.05
     exploration_fraction: float = 0.5  # of total timesteps over which the std decays linearly
@@ -96,6 +97,8 @@ class MADDPGConfig:
         for name in ("noise_start", "noise_end", "actor_reg", "learning_starts", "shaping_weight"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
+        if self.shaping_potential not in POTENTIALS:
+            raise ValueError(f"shaping_potential: unknown {self.shaping_potential!r}; valid: {sorted(POTENTIALS)}")
         if not 0.0 <= self.exploration_fraction <= 1.0:
             raise ValueError(f"exploration_fraction: must lie in [0, 1], got {self.exploration_fraction}")
 
@@ -349,6 +352,29 @@ def coverage_potential(world: World) -> np.ndarray:
     return -(distance.min(axis=1) + heading).sum(axis=1)
 
 
+def assignment_potential(world: World) -> np.ndarray:
+    """``Phi(s) = -min_sigma sum_i (|p_i - g_sigma(i)| + D_c(i, sigma(i)))`` ``(B,)`` over permutations sigma.
+
+    The coverage metric summed along the best robot-to-goal assignment (exact, by enumerating the ``N!``
+    permutations; 6 for N = 3). Unlike ``coverage_potential`` it does not let two robots share one goal's
+    credit: a robot parked on a goal another robot already holds gains nothing, and each robot's progress
+    towards its assigned goal moves the potential by exactly that progress (credit per robot).
+    """
+    import itertools
+
+    cost = world.goal_distances() + world.heading_distances()  # (B, robots, goals)
+    n = cost.shape[1]
+    perms = _PERMUTATIONS.get(n)
+    if perms is None:
+        perms = _PERMUTATIONS[n] = np.array(list(itertools.permutations(range(n))), dtype=np.intp)  # (P, n)
+    totals = cost[:, np.arange(n)[None, :], perms].sum(axis=2)  # (B, P)
+    return -totals.min(axis=1)
+
+
+_PERMUTATIONS: dict[int, np.ndarray] = {}
+POTENTIALS = {"nearest": coverage_potential, "assignment": assignment_potential}
+
+
 class MADDPGTrainer:
     """Collects experience from one batched ``World`` and trains ``MADDPG`` on it.
 
@@ -390,11 +416,12 @@ class MADDPGTrainer:
     def _step_and_store(self, actions: np.ndarray) -> Any:
         """Step the world with the raw actions and store the transitions (shaped rewards if enabled)."""
         shaping = self.config.shaping_weight
-        potential = coverage_potential(self.world) if shaping else None
+        phi = POTENTIALS[self.config.shaping_potential]
+        potential = phi(self.world) if shaping else None
         result = self.world.step(actions)
         rewards = result.rewards
         if shaping:  # Phi(terminal) = 0 keeps the shaping policy-invariant in episodic tasks
-            after = np.where(result.terminated, 0.0, coverage_potential(self.world))
+            after = np.where(result.terminated, 0.0, phi(self.world))
             rewards = rewards + shaping * (self.config.gamma * after - potential)
         self.buffer.add(self.obs, actions, rewards, result.observations, result.terminated)
         return result

@@ -100,11 +100,7 @@ def _import_methods() -> None:
     import importlib
 
     for module in METHOD_MODULES:
-        try:
-            importlib.import_module(module)
-        except ModuleNotFoundError as error:
-            if error.name != module:  # a real missing dependency inside the module
-                raise
+        importlib.import_module(module)
 
 
 METHOD_MODULES: tuple[str, ...] = ("planners.rvo", "planners.gap_policy", "planners.capt", "toolkit.learned")

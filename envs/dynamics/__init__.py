@@ -7,11 +7,11 @@ decorates its class with ``@register_dynamics``.
 import importlib
 import pkgutil
 
-from envs.dynamics.base import Command, Dynamics, clip_norm, wrap_angle
+from envs.dynamics.base import Command, Dynamics, wrap_angle
 from envs.dynamics.registry import DYNAMICS, make_dynamics, register_dynamics
 
 for _module in pkgutil.iter_modules(__path__):
     if _module.name not in ("base", "registry"):
         importlib.import_module(f"{__name__}.{_module.name}")
 
-__all__ = ["Command", "Dynamics", "DYNAMICS", "clip_norm", "make_dynamics", "register_dynamics", "wrap_angle"]
+__all__ = ["Command", "Dynamics", "DYNAMICS", "make_dynamics", "register_dynamics", "wrap_angle"]

@@ -12,7 +12,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, ClassVar
 
+import math
+
 import numpy as np
+from numba import njit, vectorize
 
 if TYPE_CHECKING:
     from envs.config import WorldConfig
@@ -43,30 +46,27 @@ class Dynamics:
         """Commanded motion from actions ``(B, N, A)`` in [-1, 1] and standard-normal noise ``(B, N, A)``."""
         raise NotImplementedError
 
-    def rotate(self, heading: np.ndarray, angular_velocity: np.ndarray, torque_action: np.ndarray,
-               torque_noise: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Torque -> angular acceleration, integrated twice (paper): returns (heading, angular_velocity).
-
-        ``omega' = clip(omega + (tau + z) / I * dt)``, ``theta' = wrap(theta + omega' dt)``.
-        """
+    def parameters(self) -> tuple[float, ...]:
+        """Scalars every kernel needs: force and torque gains, noise gains (per unit normal draw), dt,
+        limits: ``(force_gain, force_noise, torque_gain, torque_noise, dt, max_speed, max_angular_speed)``."""
         c = self.config
-        torque = torque_action * c.max_torque + torque_noise * c.force_noise_std
-        omega = np.clip(angular_velocity + torque / c.inertia * c.dt, -c.max_angular_speed, c.max_angular_speed)
-        return wrap_angle(heading + omega * c.dt), omega
-
-    def force_to_velocity(self, force_action: np.ndarray, force_noise: np.ndarray) -> np.ndarray:
-        """The paper's literal law ``v = (F + z) / kappa * dt`` (any trailing shape), in m/s."""
-        c = self.config
-        return (force_action * c.max_force + force_noise * c.force_noise_std) / c.mass * c.dt
+        return (c.max_force / c.mass * c.dt, c.force_noise_std / c.mass * c.dt, c.max_torque / c.inertia * c.dt,
+                c.force_noise_std / c.inertia * c.dt, c.dt, c.max_speed, c.max_angular_speed)
 
 
-def wrap_angle(angle: np.ndarray) -> np.ndarray:
-    """Angles wrapped to [-pi, pi)."""
-    return (angle + np.pi) % (2.0 * np.pi) - np.pi
+@vectorize(["float64(float64)"], cache=True)
+def wrap_angle(angle: float) -> float:
+    """Angles wrapped to [-pi, pi) (a ufunc: arrays from Python, scalars inside kernels)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def clip_norm(vectors: np.ndarray, max_norm: float) -> np.ndarray:
-    """Scale vectors ``(..., 2)`` whose norm exceeds ``max_norm`` back onto it."""
-    norm = np.sqrt(np.einsum("...i,...i->...", vectors, vectors))
-    scale = np.minimum(1.0, max_norm / np.maximum(norm, 1e-300))
-    return vectors * scale[..., None]
+@njit(cache=True, inline="always")
+def rotate(heading: float, angular_velocity: float, torque_action: float, torque_noise: float, torque_gain: float,
+           torque_noise_gain: float, dt: float, max_angular_speed: float) -> tuple[float, float]:
+    """Torque -> angular acceleration, integrated twice (paper): returns (heading, angular velocity).
+
+    ``omega' = clip(omega + (tau + z) / I * dt)``, ``theta' = wrap(theta + omega' dt)`` in [-pi, pi).
+    """
+    omega = angular_velocity + torque_action * torque_gain + torque_noise * torque_noise_gain
+    omega = min(max_angular_speed, max(-max_angular_speed, omega))
+    return wrap_angle(heading + omega * dt), omega

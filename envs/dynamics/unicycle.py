@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
-import numpy as np
+import math
 
-from envs.dynamics.base import Command, Dynamics
+import numpy as np
+from numba import njit
+
+from envs.dynamics.base import Command, Dynamics, rotate
 from envs.dynamics.registry import register_dynamics
 
 
@@ -23,9 +26,20 @@ class Unicycle(Dynamics):
 
     def command(self, heading: np.ndarray, angular_velocity: np.ndarray, actions: np.ndarray,
                 noise: np.ndarray) -> Command:
-        c = self.config
-        new_heading, omega = self.rotate(heading, angular_velocity, actions[..., 1], noise[..., 1])
-        speed = np.clip(self.force_to_velocity(actions[..., 0], noise[..., 0]), -c.max_speed, c.max_speed)
-        direction = np.stack([np.cos(new_heading), np.sin(new_heading)], axis=-1)
-        return Command(velocity=speed[..., None] * direction, heading=new_heading, angular_velocity=omega,
-                       direction=direction)
+        velocity, direction = np.empty(heading.shape + (2,)), np.empty(heading.shape + (2,))
+        new_heading, omega = np.empty_like(heading), np.empty_like(heading)
+        _command(heading, angular_velocity, actions, noise, *self.parameters(), velocity, direction, new_heading, omega)
+        return Command(velocity=velocity, heading=new_heading, angular_velocity=omega, direction=direction)
+
+
+@njit(cache=True)
+def _command(heading, angular_velocity, actions, noise, force_gain, force_noise, torque_gain, torque_noise, dt,
+             max_speed, max_angular_speed, velocity, direction, new_heading, omega):  # pragma: no cover - compiled
+    for b in range(heading.shape[0]):
+        for n in range(heading.shape[1]):
+            theta, omega[b, n] = rotate(heading[b, n], angular_velocity[b, n], actions[b, n, 1], noise[b, n, 1],
+                                        torque_gain, torque_noise, dt, max_angular_speed)
+            new_heading[b, n] = theta
+            speed = min(max_speed, max(-max_speed, actions[b, n, 0] * force_gain + noise[b, n, 0] * force_noise))
+            direction[b, n, 0], direction[b, n, 1] = math.cos(theta), math.sin(theta)
+            velocity[b, n, 0], velocity[b, n, 1] = speed * direction[b, n, 0], speed * direction[b, n, 1]
