@@ -23,8 +23,8 @@ import numpy as np
 
 from envs.config import WorldConfig
 
-_CANDIDATES_PER_TRY = 64
-_TRIES_PER_ENTITY = 8
+_CANDIDATES_PER_TRY = 16
+_TRIES_PER_ENTITY = 32
 _RESTARTS = 20
 
 
@@ -195,8 +195,8 @@ def _place(rng: np.random.Generator, target: np.ndarray, slot: int, rows: np.nda
         for other, count, distance in rules:
             if count:
                 existing = other[rows[pending], :count]  # (P, count, 2)
-                d = _pairwise(candidates, existing)
-                valid &= (d >= distance).all(axis=-1)
+                diff = candidates[:, :, None, :] - existing[:, None, :, :]
+                valid &= (np.einsum("pcei,pcei->pce", diff, diff) >= distance * distance).all(axis=-1)
         found = valid.any(axis=1)
         first = valid.argmax(axis=1)
         chosen = pending[found]
