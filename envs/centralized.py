@@ -14,12 +14,11 @@ import gymnasium
 import numpy as np
 
 from envs.config import WorldConfig
-from envs.make import RENDER_MODES, check_render_mode, float_box, make_config, observation_limit, scenario_from_options, world_actions
-from envs.render import render_world
+from envs.make import RENDER_MODES, SingleWorldFacade, check_render_mode, float_box, make_config, observation_limit, scenario_from_options, world_actions
 from envs.world import World
 
 
-class CentralizedNavEnv(gymnasium.Env):
+class CentralizedNavEnv(SingleWorldFacade, gymnasium.Env):
     """Joint-observation, joint-action view of one environment (keywords as in ``make_config``)."""
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 10}
@@ -54,14 +53,3 @@ class CentralizedNavEnv(gymnasium.Env):
         info = {"collisions": int(result.collisions[0]), "contacts": int(result.contacts[0]),
                 "projected": result.projected[0], "braked": result.braked[0], "success": bool(result.success[0])}
         return result.observations.reshape(-1), float(result.rewards[0]), terminated, truncated, info
-
-    def snapshot(self) -> dict[str, Any]:
-        """Plain numpy copy of the environment's state (``World.snapshot(0)``)."""
-        return self.world.snapshot(0)
-
-    def render(self) -> np.ndarray | None:
-        """RGB frame ``(512, 512, 3)`` uint8 when ``render_mode="rgb_array"``, else ``None`` with a warning."""
-        if self.render_mode is None:
-            gymnasium.logger.warn("render() called without a render_mode; construct with render_mode='rgb_array'")
-            return None
-        return render_world(self.world)

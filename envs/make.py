@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
+import gymnasium
 from gymnasium import spaces
 
 from envs.config import WorldConfig
@@ -93,3 +94,23 @@ def world_actions(joint_actions: Any, world: World, batched: bool) -> np.ndarray
         raise ValueError(f"actions: expected shape {expected} (robots={robots} x {world.config.dynamics} "
                          f"action_dim={world.action_dim}), got {array.shape}")
     return array.reshape(world.num_envs, robots, world.action_dim)
+
+
+class SingleWorldFacade:
+    """What the one-environment facades share: ``snapshot`` and ``render`` of environment 0 of ``world``."""
+
+    world: World
+    render_mode: str | None
+
+    def snapshot(self) -> dict[str, Any]:
+        """Plain numpy copy of the environment's state (``World.snapshot(0)``)."""
+        return self.world.snapshot(0)
+
+    def render(self) -> np.ndarray | None:
+        """RGB frame ``(512, 512, 3)`` uint8 when ``render_mode="rgb_array"``, else ``None`` with a warning."""
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called without a render_mode; construct with render_mode='rgb_array'")
+            return None
+        from envs.render import render_world
+
+        return render_world(self.world)

@@ -14,12 +14,11 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from envs.config import WorldConfig
-from envs.make import RENDER_MODES, check_render_mode, float_box, make_config, observation_limit, scenario_from_options
-from envs.render import render_world
+from envs.make import RENDER_MODES, SingleWorldFacade, check_render_mode, float_box, make_config, observation_limit, scenario_from_options
 from envs.world import World
 
 
-class ParallelNavEnv(ParallelEnv):
+class ParallelNavEnv(SingleWorldFacade, ParallelEnv):
     """Unlabeled multi-robot navigation, one agent per robot (keywords as in ``make_config``)."""
 
     metadata = {"name": "unlabeled_nav_v0", "render_modes": list(RENDER_MODES), "render_fps": 10}
@@ -83,17 +82,6 @@ class ParallelNavEnv(ParallelEnv):
     def state(self) -> np.ndarray:
         """Global state ``(state_dim,)`` float32 for centralised critics (``World.global_state``)."""
         return self.world.global_state()[0]
-
-    def snapshot(self) -> dict[str, Any]:
-        """Plain numpy copy of the environment's state (``World.snapshot(0)``)."""
-        return self.world.snapshot(0)
-
-    def render(self) -> np.ndarray | None:
-        """RGB frame ``(512, 512, 3)`` uint8 when ``render_mode="rgb_array"``, else ``None`` with a warning."""
-        if self.render_mode is None:
-            gymnasium.logger.warn("render() called without a render_mode; construct with render_mode='rgb_array'")
-            return None
-        return render_world(self.world)
 
     def close(self) -> None:
         """Nothing to release."""
