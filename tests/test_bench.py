@@ -1,0 +1,26 @@
+"""evaluate.bench: the JSON keeps its shape (no timing is asserted)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from evaluate.bench import main
+
+
+def test_bench_json_shape(tmp_path) -> None:
+    path = tmp_path / "bench.json"
+    main(["--seconds", "0.02", "--only", "single_env,safety_us_per_robot_step", "--json", str(path)])
+    results = json.loads(path.read_text())
+    assert set(results) == {"single_env", "safety_us_per_robot_step"}
+    assert set(results["single_env"]) == {"N3_K3", "N5_K4"}
+    assert set(results["single_env"]["N3_K3"]) == {"none", "sigmoid", "min"}
+    assert all(v > 0 for v in results["single_env"]["N5_K4"].values())
+    assert set(results["safety_us_per_robot_step"]["N3_K3"]) == {"sigmoid", "min"}
+
+
+def test_unknown_section_is_refused(capsys) -> None:
+    with pytest.raises(SystemExit):
+        main(["--only", "warp_drive"])
+    assert "unknown section" in capsys.readouterr().err
