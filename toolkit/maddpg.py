@@ -31,7 +31,11 @@ Design choices (documented here once):
   tuning runs on this world 1e-2 learned about as fast as ``1e-3``; we keep ``1e-3`` for actor and critic,
   the usual DDPG value and the safer one for long runs (notes in ``toolkit/configs/marl-rvo.yaml``).
 - Optional potential-based shaping (``shaping_weight``, off by default, on in the shipped YAMLs): see
-  ``coverage_potential``.
+  ``coverage_potential`` (``shaping_potential="nearest"``) and ``assignment_potential`` (``"assignment"``,
+  with the optional ``shaping_precision`` well and ``shaping_per_robot`` per-critic split).
+- Optional TD3 pieces (Fujimoto et al., 2018), off by default: target policy smoothing (``target_noise``,
+  ``target_noise_clip``) and delayed actor updates (``policy_delay``). In our one N=3 test they stopped
+  learning altogether (notes in ``toolkit/configs/marl-rvo.yaml``).
 - As in openai/maddpg, the actor loss adds ``actor_reg * mean(pre_tanh^2)`` so the tanh does not saturate.
 - Update ratio: every ``train_every`` batched world steps, ``updates_per_step`` gradient rounds; one round
   samples one minibatch, updates all critics, then all actors (each against its updated critic), then
@@ -41,6 +45,7 @@ Design choices (documented here once):
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping
@@ -69,7 +74,13 @@ class MADDPGConfig:
     actor_reg: float = 1e-3  # weight of mean(pre_tanh^2) in the actor loss, *ref*
     reward_scale: float = 1.0  # rewards are multiplied by this in the Bellman target
     shaping_weight: float = 0.0  # potential-based shaping (see coverage_potential); 0 = the paper's reward only
+    target_noise: float = 0.0  # TD3 target policy smoothing: std of the Gaussian noise on target actions (0 = off)
+    target_noise_clip: float = 0.5  # the target noise is clipped to +-this before adding
+    policy_delay: int = 1  # actor (and target) updates every policy_delay critic updates (TD3 uses 2)
     shaping_potential: str = "nearest"  # "nearest" (coverage_potential) or "assignment" (assignment_potential)
+    shaping_per_robot: bool = False  # assignment potential only: critic n gets robot n's own share of the shaping
+    dense_weight: float = 0.0  # NOT potential-based: + dense_weight * assignment_potential(s', shaping_precision) per step
+    shaping_precision: float = 0.0  # assignment potential only: weight of the extra near-goal well (see there)
     noise_start: float = 0.3  # Gaussian exploration std on actions in [-1, 1]
     noise_end: float = 0.05
     exploration_fraction: float = 0.5  # of total timesteps over which the std decays linearly
@@ -83,7 +94,7 @@ class MADDPGConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("buffer_size", "batch_size", "hidden", "train_every", "updates_per_step", "num_envs", "torch_threads"):
+        for name in ("buffer_size", "batch_size", "hidden", "train_every", "updates_per_step", "num_envs", "torch_threads", "policy_delay"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"{name}: must be an int >= 1, got {value!r}")
@@ -94,11 +105,14 @@ class MADDPGConfig:
         for name in ("actor_lr", "critic_lr", "grad_clip", "reward_scale"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}: must be > 0, got {getattr(self, name)}")
-        for name in ("noise_start", "noise_end", "actor_reg", "learning_starts", "shaping_weight"):
+        for name in ("noise_start", "noise_end", "actor_reg", "learning_starts", "shaping_weight", "dense_weight", "shaping_precision", "target_noise",
+                     "target_noise_clip"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
         if self.shaping_potential not in POTENTIALS:
             raise ValueError(f"shaping_potential: unknown {self.shaping_potential!r}; valid: {sorted(POTENTIALS)}")
+        if (self.shaping_precision and not self.dense_weight or self.shaping_per_robot) and self.shaping_potential != "assignment":
+            raise ValueError("shaping_precision: and shaping_per_robot need shaping_potential 'assignment'")
         if not 0.0 <= self.exploration_fraction <= 1.0:
             raise ValueError(f"exploration_fraction: must lie in [0, 1], got {self.exploration_fraction}")
 
@@ -204,11 +218,11 @@ class Batch:
 class ReplayBuffer:
     """Ring buffer of team transitions, filled ``B`` at a time, sampled uniformly (torch tensors)."""
 
-    def __init__(self, capacity: int, robots: int, obs_dim: int, action_dim: int) -> None:
+    def __init__(self, capacity: int, robots: int, obs_dim: int, action_dim: int, per_robot_rewards: bool = False) -> None:
         self.capacity, self.size, self.position = capacity, 0, 0
         self.obs = torch.zeros(capacity, robots, obs_dim)
         self.actions = torch.zeros(capacity, robots, action_dim)
-        self.rewards = torch.zeros(capacity)
+        self.rewards = torch.zeros((capacity, robots) if per_robot_rewards else (capacity,))  # (b,) team or (b, N)
         self.next_obs = torch.zeros(capacity, robots, obs_dim)
         self.dones = torch.zeros(capacity)
 
@@ -268,9 +282,13 @@ class MADDPG(nn.Module):
         c = self.config
         with torch.no_grad():
             next_actions, _ = self.target_actors(batch.next_obs)
+            if c.target_noise > 0:  # TD3 target policy smoothing (Fujimoto et al., 2018)
+                noise = (torch.randn_like(next_actions) * c.target_noise).clamp(-c.target_noise_clip, c.target_noise_clip)
+                next_actions = (next_actions + noise).clamp(-1.0, 1.0)
             b = batch.obs.shape[0]
             q_next = self.target_critics(batch.next_obs.reshape(b, -1), next_actions.reshape(b, -1))
-            return c.reward_scale * batch.rewards[:, None] + c.gamma * (1.0 - batch.dones[:, None]) * q_next
+            rewards = batch.rewards if batch.rewards.dim() == 2 else batch.rewards[:, None]
+            return c.reward_scale * rewards + c.gamma * (1.0 - batch.dones[:, None]) * q_next
 
     def critic_loss(self, batch: Batch, targets: torch.Tensor | None = None) -> torch.Tensor:
         """Sum over robots of each critic's mean squared Bellman error."""
@@ -304,6 +322,11 @@ class MADDPG(nn.Module):
         critic_norm = clip_per_network(self.critics.nets, c.grad_clip)
         self.critic_optimizer.step()
 
+        self.updates += 1
+        metrics = {"loss/critic": critic_loss.item() / self.robots, "q/target_mean": targets.mean().item(),
+                   "grad/critic_norm": critic_norm.mean().item()}
+        if (self.updates - 1) % c.policy_delay:  # TD3 delayed policy updates: critic only this round
+            return metrics
         self.critics.requires_grad_(False)  # the actor step must not spend time on critic gradients
         actor_losses = self.actor_losses(batch)
         self.actor_optimizer.zero_grad(set_to_none=True)
@@ -314,10 +337,7 @@ class MADDPG(nn.Module):
 
         soft_update(self.target_actors, self.actors, c.tau)
         soft_update(self.target_critics, self.critics, c.tau)
-        self.updates += 1
-        return {"loss/critic": critic_loss.item() / self.robots, "loss/actor": actor_losses.mean().item(),
-                "q/target_mean": targets.mean().item(), "grad/critic_norm": critic_norm.mean().item(),
-                "grad/actor_norm": actor_norm.mean().item()}
+        return {**metrics, "loss/actor": actor_losses.mean().item(), "grad/actor_norm": actor_norm.mean().item()}
 
     @torch.no_grad()
     def act(self, obs: np.ndarray) -> np.ndarray:
@@ -352,13 +372,18 @@ def coverage_potential(world: World) -> np.ndarray:
     return -(distance.min(axis=1) + heading).sum(axis=1)
 
 
-def assignment_potential(world: World) -> np.ndarray:
+def assignment_potential(world: World, precision: float = 0.0, per_robot: bool = False) -> np.ndarray:
     """``Phi(s) = -min_sigma sum_i (|p_i - g_sigma(i)| + D_c(i, sigma(i)))`` ``(B,)`` over permutations sigma.
 
     The coverage metric summed along the best robot-to-goal assignment (exact, by enumerating the ``N!``
     permutations; 6 for N = 3). Unlike ``coverage_potential`` it does not let two robots share one goal's
     credit: a robot parked on a goal another robot already holds gains nothing, and each robot's progress
     towards its assigned goal moves the potential by exactly that progress (credit per robot).
+
+    ``precision > 0`` adds a well ``precision * (1 - exp(-cost / epsilon))`` per assigned pair (``epsilon``
+    the world's coverage threshold): the last few centimetres, where coverage is decided, are worth
+    ``precision`` more, so the critic sees a gradient there larger than its error (still potential-based).
+    ``per_robot`` returns each robot's own term ``(B, N)`` (shaping critic ``n`` with robot ``n``'s progress only).
     """
     import itertools
 
@@ -367,8 +392,13 @@ def assignment_potential(world: World) -> np.ndarray:
     perms = _PERMUTATIONS.get(n)
     if perms is None:
         perms = _PERMUTATIONS[n] = np.array(list(itertools.permutations(range(n))), dtype=np.intp)  # (P, n)
-    totals = cost[:, np.arange(n)[None, :], perms].sum(axis=2)  # (B, P)
-    return -totals.min(axis=1)
+    pair = cost[:, np.arange(n)[None, :], perms]  # (B, P, n)
+    if precision:
+        pair = pair + precision * -np.expm1(-pair / world.config.coverage_threshold)
+    if per_robot:  # (B, robots): robot i's term of the best assignment (the terms sum to the team potential)
+        best = pair.sum(axis=2).argmin(axis=1)
+        return -pair[np.arange(pair.shape[0]), best]
+    return -pair.sum(axis=2).min(axis=1)
 
 
 _PERMUTATIONS: dict[int, np.ndarray] = {}
@@ -388,7 +418,8 @@ class MADDPGTrainer:
         self.rng, self.sampler = seed_everything(config.seed, config.torch_threads)
         self.world = World(world_config, num_envs=config.num_envs, seed=config.seed)
         self.agent = MADDPG(world_config.robots, self.world.obs_dim, self.world.action_dim, config)
-        self.buffer = ReplayBuffer(config.buffer_size, world_config.robots, self.world.obs_dim, self.world.action_dim)
+        self.buffer = ReplayBuffer(config.buffer_size, world_config.robots, self.world.obs_dim, self.world.action_dim,
+                                   per_robot_rewards=config.shaping_per_robot and config.shaping_weight > 0)
         self.steps = 0  # environment transitions collected
         self.total_timesteps = 0
         self.obs = self.world.reset()
@@ -417,12 +448,21 @@ class MADDPGTrainer:
         """Step the world with the raw actions and store the transitions (shaped rewards if enabled)."""
         shaping = self.config.shaping_weight
         phi = POTENTIALS[self.config.shaping_potential]
+        if self.config.shaping_precision or self.config.shaping_per_robot:
+            phi = functools.partial(assignment_potential, precision=self.config.shaping_precision,
+                                    per_robot=self.config.shaping_per_robot)
         potential = phi(self.world) if shaping else None
         result = self.world.step(actions)
         rewards = result.rewards
         if shaping:  # Phi(terminal) = 0 keeps the shaping policy-invariant in episodic tasks
-            after = np.where(result.terminated, 0.0, phi(self.world))
+            after = phi(self.world)
+            after = np.where(result.terminated.reshape((-1,) + (1,) * (after.ndim - 1)), 0.0, after)
+            if after.ndim == 2:  # per-robot shaping: rewards (B, N), team reward + robot n's own shaping
+                rewards = rewards[:, None]
             rewards = rewards + shaping * (self.config.gamma * after - potential)
+        if self.config.dense_weight:  # every robot's own coverage, not only the worst goal's (changes the optimum)
+            dense = assignment_potential(self.world, precision=self.config.shaping_precision)
+            rewards = rewards + self.config.dense_weight * (dense[:, None] if np.ndim(rewards) == 2 else dense)
         self.buffer.add(self.obs, actions, rewards, result.observations, result.terminated)
         return result
 

@@ -17,6 +17,8 @@ world:                      # WorldConfig fields on top of the defaults (robots/
   robots: 3
   obstacles: 3
   dynamics: holonomic
+  velocity_obstacle:        # training projection only (eval_safety "min" does not use c); tuning notes 2nd round
+    sigmoid_sharpness: 1000.0  # c (paper leaves it open); default 6 brakes robots against obstacles
   reward:                   # paper's dense reward + sparse terms (+10 on success, -10 per collision step);
     sparse: true            # the bonus sharpens the value of actually terminating (tuning notes at the end)
 algo:                       # MADDPGConfig (toolkit/maddpg.py)
@@ -30,7 +32,10 @@ algo:                       # MADDPGConfig (toolkit/maddpg.py)
   grad_clip: 0.5
   actor_reg: 1.0e-3
   reward_scale: 1.0
-  shaping_weight: 1.0       # potential-based shaping, sum over goals of the coverage metric (maddpg.coverage_potential)
+  shaping_weight: 1.0       # potential-based shaping (Ng et al. 1999), policy-invariant
+  shaping_potential: assignment  # sum of the coverage metric along the best robot->goal assignment (maddpg.assignment_potential)
+  dense_weight: 0.5         # extra dense reward (not potential-based): 0.5 * that sum per step, so every robot's
+  shaping_precision: 1.0    # precision counts, not only the worst goal's; + a 1 - exp(-cost/epsilon) well per pair
   noise_start: 0.3
   noise_end: 0.05
   exploration_fraction: 0.5
@@ -68,3 +73,31 @@ algo:                       # MADDPGConfig (toolkit/maddpg.py)
 #   n -> goal n succeeds 92% under safety "min" but 24.5% under "sigmoid" (sigmoid_sharpness c = 6):
 #   the sigmoid maps a velocity on a VO axis to itself, so the braking fallback stops the robot;
 #   c = 20 / 50 / 200 gives 37.5% / 51.5% / 78.5% (world.velocity_obstacle.sigmoid_sharpness).
+
+# --- second round (2 shared cores, 1 thread, seed 0, N=3, K=3; val = 200 episodes, min projection) -------
+# Diagnostics (<= 5.5 min, 3M-transition schedules, killed early when flat; best val return / success):
+# - diag1 c=200 + shaping_potential=assignment: best val return -126.5 at 0.75M (first val success, 0.5%),
+#   then drifting to -160 by 1.75M. Probe at the end: median assigned distance 0.14 m, actions no longer
+#   saturated (mean |a| 0.13), 87% of episodes with 3 distinct nearest goals.
+# - diag2 = diag1 + TD3 tricks (target_noise 0.2, policy_delay 2, actor_lr 5e-4): did not learn at all
+#   (val return -230..-237 to 1.5M, Q target stuck at -10). Options kept in MADDPGConfig, off by default.
+# - diag3 = diag1 + shaping_precision 1.0 (a 1 - exp(-cost/epsilon) well per assigned pair): no better
+#   (-142 at 1M, median distance 0.145 m).
+# - diag4 = diag1 + shaping_per_robot (critic n shaped by robot n's own assignment term only): slower start,
+#   flat at -150 from 1M to 2M; no better.
+# - Why robots hover: in the sigmoid training world the braking fallback stops robots pressed against
+#   obstacles (median gap to the obstacle surface 1.4 cm when braked). Same policy, fraction of robot-steps
+#   braked (steps 100-200): c=6 38%, c=200 17%, c=1000 10%, c=10000 9%, min 4%. Hence c = 1000 here.
+# - final_c1000_assign (c=1000 + assignment shaping, 18M schedule): best val return -118 at 0.75-1.25M (one
+#   val success), then down to -143 by 2M again (killed at 2.2M, 3.6 min; its best: 0/500 test).
+# - Why it peaks and decays (every run above, the first 16M run too): potential-based shaping is
+#   policy-invariant, so once the critic converges Q_shaped = Q - Phi and the actor again sees the paper's
+#   r_D = -max_j min_i d_ij, where a robot at a non-worst goal gains nothing from precision (the +10 success
+#   bonus is too rare to carry it). Fix: dense_weight (a real reward term, changes the optimum) with the
+#   precision well. final2_dense (dense_weight 0.5, shaping_precision 1.0): val return -98..-108 and val
+#   success 2.5-5% from 1.75M on, no decay to 3.25M; robots within 5 cm of their assigned goal 31% (8% before),
+#   median heading error 0.013 (0.07-0.09 before). Result and command: checkpoints/marl-rvo/N3_K3_holonomic/TRAINING.md.
+# - final2_dense, full run (15M transitions, 29.3 min): val success peaked at 5% at 2.25M, then faded to 0-1%
+#   with val return -125..-140 from 5M on (slower decay than before, still a decay). 500-episode test: best
+#   (2.25M) 1.6%, latest 0.2%, 0 collisions. Next suspects: the 1e5 replay buffer (only ~5 episodes per env,
+#   so the critic forgets once the policy narrows) and braking in the training world (15% of robot-steps at c=1000).
