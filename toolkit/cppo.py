@@ -12,22 +12,24 @@ the policy is rebuilt from the config (``build_policy``), never from SB3's pickl
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, ClassVar, Mapping
 
 import gymnasium
 import numpy as np
 import torch
 
 from envs.config import WorldConfig
+from toolkit.dataclass_io import DictConfig
 
 ACTIVATIONS = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}
 
 
 @dataclass
-class CPPOConfig:
+class CPPOConfig(DictConfig):
     """PPO hyperparameters (SB3 names) plus the network and batch sizes."""
+
+    label: ClassVar[str] = "C-PPO"
 
     learning_rate: float = 3e-4
     n_steps: int = 256  # per environment per rollout (rollout = n_steps * num_envs transitions)
@@ -59,16 +61,6 @@ class CPPOConfig:
         if not self.net_arch or not all(isinstance(h, int) and h > 0 for h in self.net_arch):
             raise ValueError(f"net_arch: expected a list of positive ints, got {self.net_arch!r}")
 
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "CPPOConfig":
-        valid = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - valid)
-        if unknown:
-            raise TypeError(f"unknown C-PPO parameter(s) {unknown}; valid: {sorted(valid)}")
-        return cls(**dict(data))
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
 
     def policy_kwargs(self) -> dict[str, Any]:
         return {"net_arch": {"pi": list(self.net_arch), "vf": list(self.net_arch)},

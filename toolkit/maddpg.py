@@ -48,7 +48,7 @@ import dataclasses
 import functools
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, ClassVar, Mapping
 
 import numpy as np
 import torch
@@ -56,12 +56,15 @@ import torch.nn as nn
 
 from envs.config import WorldConfig
 from envs.world import World
+from toolkit.dataclass_io import DictConfig
 
 
 # --- hyperparameters -----------------------------------------------------------------------------
 @dataclass
-class MADDPGConfig:
+class MADDPGConfig(DictConfig):
     """All MADDPG hyperparameters. *paper*: Khan et al. 2019; *ref*: openai/maddpg defaults."""
+
+    label: ClassVar[str] = "MADDPG"
 
     gamma: float = 0.95  # *paper*
     buffer_size: int = 100_000  # transitions, *paper*
@@ -116,16 +119,6 @@ class MADDPGConfig:
         if not 0.0 <= self.exploration_fraction <= 1.0:
             raise ValueError(f"exploration_fraction: must lie in [0, 1], got {self.exploration_fraction}")
 
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "MADDPGConfig":
-        valid = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - valid)
-        if unknown:
-            raise TypeError(f"unknown MADDPG parameter(s) {unknown}; valid: {sorted(valid)}")
-        return cls(**dict(data))
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
 
 
 # --- seeding (the one place) -----------------------------------------------------------------------

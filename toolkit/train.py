@@ -37,7 +37,6 @@ import copy
 import csv
 import json
 import math
-import os
 import shlex
 import signal
 import subprocess
