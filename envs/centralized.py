@@ -14,8 +14,7 @@ import gymnasium
 import numpy as np
 
 from envs.config import WorldConfig
-from envs.make import RENDER_MODES, SingleWorldFacade, check_render_mode, float_box, make_config, observation_limit, scenario_from_options, world_actions
-from envs.world import World
+from envs.make import RENDER_MODES, SingleWorldFacade, float_box, observation_limit, scenario_from_options, world_actions
 
 
 class CentralizedNavEnv(SingleWorldFacade, gymnasium.Env):
@@ -26,10 +25,8 @@ class CentralizedNavEnv(SingleWorldFacade, gymnasium.Env):
     def __init__(self, robots: int | None = None, obstacles: int | None = None, dynamics: str | None = None,
                  safety: str | None = None, render_mode: str | None = None, config: WorldConfig | None = None,
                  **world_kwargs: Any) -> None:
-        self.render_mode = check_render_mode(render_mode)
-        self.world = World(make_config(robots, obstacles, dynamics, safety, config, **world_kwargs), num_envs=1)
-        c = self.world.config
-        self.metadata = {**self.metadata, "render_fps": 1.0 / c.dt}
+        c = self._build_world(render_mode, config, robots=robots, obstacles=obstacles, dynamics=dynamics,
+                              safety=safety, **world_kwargs)
         self.observation_space = float_box(observation_limit(c), c.robots * self.world.obs_dim)
         self.action_space = gymnasium.spaces.Box(-1.0, 1.0, (c.robots * self.world.action_dim,), np.float32)
         self._episode_over = True

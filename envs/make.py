@@ -101,6 +101,15 @@ class SingleWorldFacade:
 
     world: World
     render_mode: str | None
+    metadata: dict[str, Any]
+
+    def _build_world(self, render_mode: str | None, config: WorldConfig, **keywords: Any) -> WorldConfig:
+        """Validate ``render_mode``, build the one-environment world from ``make_config`` keywords, set
+        ``render_fps`` from its ``dt``; returns the world's config."""
+        self.render_mode = check_render_mode(render_mode)
+        self.world = World(make_config(config=config, **keywords), num_envs=1)
+        self.metadata = {**self.metadata, "render_fps": 1.0 / self.world.config.dt}
+        return self.world.config
 
     def snapshot(self) -> dict[str, Any]:
         """Plain numpy copy of the environment's state (``World.snapshot(0)``)."""
