@@ -13,6 +13,8 @@ JSON shape (stable across versions; sections add keys)::
      "batched_none_vs_vmas": X, "batched_min_vs_vmas": X, "orca_B1024_time_vs_rvo2_N3": X, ...},
      "orca_us_per_robot_step": {"N3": {"B1": US, "B1024": US}, "N5": ..., "N10": ...},
      "gap_planning_ms": {"lattice": {"N3": MS, "N5": ..., "N10": ...}, "ompl": {...}},
+     "maddpg_updates_per_s_B1024": {"N3": {"paper": UPS, "shipped": UPS}, "N5": ...},
+     "maddpg_training_env_steps_per_s": {"N3_K3": STEPS_PER_S, "N5_K3": ...},
      "rvo2_us_per_agent_step": {"N3": US, ...}}   (the last one with --peers)
 """
 
@@ -175,6 +177,29 @@ def gap(seconds: float) -> dict[str, dict[str, float]]:
             for backend in ("lattice", "ompl")}
 
 
+def maddpg_updates(seconds: float) -> dict[str, dict[str, float]]:
+    """MADDPG update rounds per second (every robot's critic and actor + targets), batch 1024, N = 3 and 5.
+
+    ``paper``: the paper's network (hidden 128, one network per robot); ``shipped``: the shipped YAML's
+    (hidden 64, shared parameters). One torch thread, random data in the buffer (K = 3).
+    """
+    from toolkit.maddpg import measure_update_speed
+
+    variants = {"paper": {"hidden": 128, "share_parameters": False}, "shipped": {"hidden": 64, "share_parameters": True}}
+    return {f"N{n}": {name: measure_update_speed(n, 3, batch_size=1024, seconds=seconds, **kw)["updates_per_s"]
+                      for name, kw in variants.items()} for n in (3, 5)}
+
+
+def maddpg_training(seconds: float) -> dict[str, dict[str, float]]:
+    """Training env-steps/s of MARL+RVO (sigmoid world, updates running) with the shipped ``marl-rvo`` YAML."""
+    from toolkit.maddpg import MADDPGConfig, measure_training_speed
+    from toolkit.train import load_config
+
+    algo = MADDPGConfig.from_dict(load_config("marl-rvo")["algo"])
+    return {f"N{n}_K3": measure_training_speed(n, 3, "sigmoid", seconds=seconds, config=algo)["env_steps_per_s"]
+            for n in (3, 5)}
+
+
 def rvo2_peer(seconds: float) -> dict[str, float]:
     """RVO2 (pyrvo) microseconds per agent-step on the same scenes as ``orca``."""
     from planners.bench_planners import rvo2_us_per_agent_step
@@ -189,6 +214,8 @@ SECTIONS: dict[str, Callable[[float], Any]] = {
     "peak_rss_mb_B1024": peak_rss_mb,
     "orca_us_per_robot_step": orca,
     "gap_planning_ms": gap,
+    "maddpg_updates_per_s_B1024": maddpg_updates,
+    "maddpg_training_env_steps_per_s": maddpg_training,
 }
 PEER_SECTIONS: dict[str, Callable[[float], Any]] = {"peers": peers, "rvo2_us_per_agent_step": rvo2_peer}
 

@@ -12,11 +12,17 @@ JSON shape (stable)::
      "methods": {NAME: {"episodes", "success_rate", "collisions", "collision_episodes",
                         "time_to_goal": {"mean", "median", "p25", "p75"},
                         "projections_per_episode", "step_ms", "planning_ms", "path_length",
-                        "planning_failures", "failure_reasons", "wall_time_s"}},
+                        "planning_failures", "failure_reasons", "wall_time_s",
+                        "per_episode": {"success": [bool, ...], "time_to_goal_s": [float | null, ...],
+                                        "collisions": [int, ...]}}},
      "skipped": {NAME: REASON}}
 
 Time to goal is over successful episodes only (success requires no collision, so for MARL this is
-the paper's "collision-free runs only").
+the paper's "collision-free runs only"). ``per_episode`` lists every episode in order (episode ``i`` has
+scenario seed ``seed + i``): ``success``; ``time_to_goal_s``, the time (s) at which every goal was first
+covered, ``null`` where the episode never covered them all (it is given for covered episodes with a
+collision too: filter with ``success`` to get the times behind ``time_to_goal``); ``collisions``, the new
+contacts before the episode ended.
 """
 
 from __future__ import annotations
@@ -40,8 +46,19 @@ from toolkit.policy import available_policies, make_policy, policy_class
 DEFAULT_METHODS = ("marl", "marl-rvo", "cppo", "rvo", "gap", "capt")
 
 
-def summarize(result: EvaluationResult) -> dict[str, Any]:
-    """The stable per-method record of the JSON output."""
+def per_episode(result: EvaluationResult, dt: float) -> dict[str, list[Any]]:
+    """Per-episode outcomes in episode order (JSON-ready); ``dt`` (s) is the world's step length.
+
+    An episode stops at the step that first covers every goal, so its time to cover is ``steps * dt``.
+    """
+    times = np.where(result.covered, result.steps * dt, np.nan)
+    return {"success": [bool(s) for s in result.success],
+            "time_to_goal_s": [None if math.isnan(t) else float(t) for t in times],
+            "collisions": [int(c) for c in result.collisions]}
+
+
+def summarize(result: EvaluationResult, dt: float) -> dict[str, Any]:
+    """The stable per-method record of the JSON output (``dt``: the world's step length, s)."""
     times = result.time_to_goal[result.success]
 
     def stat(fn: Any) -> float | None:
@@ -65,6 +82,7 @@ def summarize(result: EvaluationResult) -> dict[str, Any]:
         "planning_failures": sum(reasons.values()),
         "failure_reasons": reasons,
         "wall_time_s": result.wall_time_s,
+        "per_episode": per_episode(result, dt),
     }
 
 
@@ -98,7 +116,7 @@ def compare(methods: list[str], config: WorldConfig, episodes: int, seed: int, w
         reason = policy_class(method).not_applicable(config)
         if reason is None:
             try:
-                report["methods"][method] = summarize(run_method(method, config, episodes, seed, workers))
+                report["methods"][method] = summarize(run_method(method, config, episodes, seed, workers), config.dt)
             except FileNotFoundError as missing:  # no shipped checkpoint for this configuration
                 reason = str(missing)
         if reason is not None:

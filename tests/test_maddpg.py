@@ -217,3 +217,46 @@ def test_potential_shaping_adds_gamma_phi_next_minus_phi_and_is_off_by_default()
     raw = plain.buffer.rewards[:4].double().numpy()  # same seed: same scenarios and actions
     expected = raw + 2.0 * (0.95 * after - before)
     assert np.allclose(shaped.buffer.rewards[:4].double().numpy(), expected, atol=1e-5)
+
+
+def test_nearest_goal_order_is_a_per_robot_permutation_of_the_goal_slots() -> None:
+    from envs.observation import GOAL_FEATURES, OWN_FEATURES
+    from toolkit.maddpg import order_goals
+
+    world = World(WorldConfig(robots=4, obstacles=2), num_envs=8, seed=3)
+    obs = torch.as_tensor(world.reset())
+    ordered = order_goals(obs, 4, "nearest")
+    span = slice(OWN_FEATURES, OWN_FEATURES + GOAL_FEATURES * 4)
+    goals, sorted_goals = obs[..., span].unflatten(-1, (4, 4)), ordered[..., span].unflatten(-1, (4, 4))
+    distances = sorted_goals[..., :2].norm(dim=-1)
+    assert (distances[..., 1:] >= distances[..., :-1]).all()  # nearest first, for every robot
+    nearest = torch.as_tensor(world.goal_distances()).min(dim=-1).values.float()
+    assert torch.allclose(distances[..., 0], nearest, atol=1e-5)
+    # same multiset of goal rows, nothing else touched
+    key = lambda g: g[..., 0] * 1000 + g[..., 1]  # noqa: E731
+    assert torch.equal(key(goals).sort(-1).values, key(sorted_goals).sort(-1).values)
+    assert torch.equal(ordered[..., :OWN_FEATURES], obs[..., :OWN_FEATURES])
+    assert torch.equal(ordered[..., span.stop:], obs[..., span.stop:])
+    assert order_goals(obs, 4, "global") is obs
+    with pytest.raises(ValueError, match="goal_order"):
+        MADDPGConfig(goal_order="alphabetical")
+
+
+def test_per_robot_dense_term_and_effort_penalty_reach_each_robots_critic() -> None:
+    from toolkit.maddpg import assignment_potential
+
+    world_config = WorldConfig(safety="sigmoid")
+    base = dict(num_envs=4, hidden=16, learning_starts=0, buffer_size=100)
+    plain = MADDPGTrainer(MADDPGConfig(**base), world_config)
+    per_robot = MADDPGTrainer(MADDPGConfig(**base, dense_weight=2.0, dense_per_robot=True, effort_weight=0.5), world_config)
+    for trainer in (plain, per_robot):
+        trainer.total_timesteps = 100
+        trainer.collect()
+    share = assignment_potential(per_robot.world, per_robot=True)  # (B, N), sums to the team potential
+    assert share.shape == (4, 3)
+    assert np.allclose(share.sum(axis=1), assignment_potential(per_robot.world))
+    actions = per_robot.buffer.actions[:4].double().numpy()
+    expected = (plain.buffer.rewards[:4].double().numpy()[:, None] + 2.0 * share
+                - 0.5 * np.square(actions).sum(axis=2))
+    assert per_robot.buffer.rewards.shape == (100, 3)
+    assert np.allclose(per_robot.buffer.rewards[:4].double().numpy(), expected, atol=1e-5)

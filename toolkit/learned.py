@@ -120,7 +120,7 @@ class MADDPGPolicy(LearnedPolicy):
         meta = checkpoint.meta
         try:
             config = MADDPGConfig.from_dict(meta["algo"])
-            actors = Actors(meta["world"]["robots"], meta["obs_dim"], meta["action_dim"], config.hidden, config.share_parameters)
+            actors = Actors.from_config(meta["world"]["robots"], meta["obs_dim"], meta["action_dim"], config)
         except (KeyError, TypeError, ValueError) as error:
             raise CheckpointError(f"checkpoint {checkpoint.path}: meta.json is incomplete ({error})") from None
         load_state_dict_checked(actors, prefixed(checkpoint.model, "actors"), checkpoint.path)

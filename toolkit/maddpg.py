@@ -55,6 +55,7 @@ import torch
 import torch.nn as nn
 
 from envs.config import WorldConfig
+from envs.observation import GOAL_FEATURES, OWN_FEATURES
 from envs.world import World
 from toolkit.dataclass_io import DictConfig
 
@@ -84,6 +85,9 @@ class MADDPGConfig(DictConfig):
     shaping_per_robot: bool = False  # assignment potential only: critic n gets robot n's own share of the shaping
     dense_weight: float = 0.0  # NOT potential-based: + dense_weight * assignment_potential(s', shaping_precision) per step
     shaping_precision: float = 0.0  # assignment potential only: weight of the extra near-goal well (see there)
+    effort_weight: float = 0.0  # NOT potential-based: - effort_weight * |a_n|^2 per robot and step (control effort)
+    goal_order: str = "global"  # goal slots as the actors/critics see them: "global" or "nearest" (order_goals)
+    dense_per_robot: bool = False  # critic n's dense term is robot n's own share of the best assignment (B, N)
     noise_start: float = 0.3  # Gaussian exploration std on actions in [-1, 1]
     noise_end: float = 0.05
     exploration_fraction: float = 0.5  # of total timesteps over which the std decays linearly
@@ -108,10 +112,12 @@ class MADDPGConfig(DictConfig):
         for name in ("actor_lr", "critic_lr", "grad_clip", "reward_scale"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}: must be > 0, got {getattr(self, name)}")
-        for name in ("noise_start", "noise_end", "actor_reg", "learning_starts", "shaping_weight", "dense_weight", "shaping_precision", "target_noise",
+        for name in ("noise_start", "noise_end", "actor_reg", "learning_starts", "shaping_weight", "dense_weight", "shaping_precision", "effort_weight", "target_noise",
                      "target_noise_clip"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
+        if self.goal_order not in GOAL_ORDERS:
+            raise ValueError(f"goal_order: unknown {self.goal_order!r}; valid: {list(GOAL_ORDERS)}")
         if self.shaping_potential not in POTENTIALS:
             raise ValueError(f"shaping_potential: unknown {self.shaping_potential!r}; valid: {sorted(POTENTIALS)}")
         if (self.shaping_precision and not self.dense_weight or self.shaping_per_robot) and self.shaping_potential != "assignment":
@@ -138,6 +144,25 @@ def mlp(in_dim: int, hidden: int, out_dim: int) -> nn.Sequential:
                          nn.Linear(hidden, out_dim))
 
 
+GOAL_ORDERS = ("global", "nearest")
+
+
+def order_goals(obs: torch.Tensor, robots: int, goal_order: str) -> torch.Tensor:
+    """Observations ``(..., obs_dim)`` with each robot's goal slots in ``goal_order``.
+
+    ``"global"``: the world's order (the same for every robot, as observed). ``"nearest"``: sorted by the
+    robot's distance to the goal, nearest first, so "my nearest free goal" is slot 0 for every robot and
+    every episode (a permutation of the observation, no information added or removed).
+    """
+    if goal_order == "global":
+        return obs
+    start = OWN_FEATURES
+    goals = obs[..., start:start + GOAL_FEATURES * robots].unflatten(-1, (robots, GOAL_FEATURES))  # (..., N, 4)
+    order = goals[..., :2].pow(2).sum(-1).argsort(dim=-1, stable=True)  # (..., N)
+    goals = torch.take_along_dim(goals, order[..., None], dim=-2)
+    return torch.cat([obs[..., :start], goals.flatten(-2), obs[..., start + GOAL_FEATURES * robots:]], dim=-1)
+
+
 class Actors(nn.Module):
     """The team's decentralized deterministic policies: ``mu_n(o_n) = tanh(MLP_n(o_n))``.
 
@@ -146,13 +171,20 @@ class Actors(nn.Module):
     action depends on ``obs[:, n]`` only.
     """
 
-    def __init__(self, robots: int, obs_dim: int, action_dim: int, hidden: int, share_parameters: bool) -> None:
+    def __init__(self, robots: int, obs_dim: int, action_dim: int, hidden: int, share_parameters: bool,
+                 goal_order: str = "global") -> None:
         super().__init__()
         self.robots, self.obs_dim, self.action_dim, self.shared = robots, obs_dim, action_dim, share_parameters
+        self.goal_order = goal_order
         extra = robots if share_parameters else 0
         self.nets = nn.ModuleList(mlp(obs_dim + extra, hidden, action_dim) for _ in range(1 if share_parameters else robots))
 
+    @classmethod
+    def from_config(cls, robots: int, obs_dim: int, action_dim: int, config: "MADDPGConfig") -> "Actors":
+        return cls(robots, obs_dim, action_dim, config.hidden, config.share_parameters, config.goal_order)
+
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        obs = order_goals(obs, self.robots, self.goal_order)
         if self.shared:
             b = obs.shape[0]
             index = torch.eye(self.robots, dtype=obs.dtype).expand(b, -1, -1)
@@ -169,14 +201,17 @@ class Critics(nn.Module):
     ``joint_actions`` gives critic ``n`` its own joint action ``joint_actions[n]`` (the actor update).
     """
 
-    def __init__(self, robots: int, obs_dim: int, action_dim: int, hidden: int, share_parameters: bool) -> None:
+    def __init__(self, robots: int, obs_dim: int, action_dim: int, hidden: int, share_parameters: bool,
+                 goal_order: str = "global") -> None:
         super().__init__()
-        self.robots, self.shared = robots, share_parameters
+        self.robots, self.shared, self.goal_order = robots, share_parameters, goal_order
         in_dim = robots * (obs_dim + action_dim) + (robots if share_parameters else 0)
         self.nets = nn.ModuleList(mlp(in_dim, hidden, 1) for _ in range(1 if share_parameters else robots))
 
     def forward(self, joint_obs: torch.Tensor, joint_actions: torch.Tensor) -> torch.Tensor:
         n_robots, b = self.robots, joint_obs.shape[0]
+        if self.goal_order != "global":
+            joint_obs = order_goals(joint_obs.reshape(b, n_robots, -1), n_robots, self.goal_order).reshape(b, -1)
         if joint_actions.dim() == 2:
             joint_actions = joint_actions.expand(n_robots, -1, -1)
         if self.shared:
@@ -257,10 +292,10 @@ class MADDPG(nn.Module):
         super().__init__()
         self.config, self.robots, self.obs_dim, self.action_dim = config, robots, obs_dim, action_dim
         h, shared = config.hidden, config.share_parameters
-        self.actors = Actors(robots, obs_dim, action_dim, h, shared)
-        self.critics = Critics(robots, obs_dim, action_dim, h, shared)
-        self.target_actors = Actors(robots, obs_dim, action_dim, h, shared)
-        self.target_critics = Critics(robots, obs_dim, action_dim, h, shared)
+        self.actors = Actors.from_config(robots, obs_dim, action_dim, config)
+        self.critics = Critics(robots, obs_dim, action_dim, h, shared, config.goal_order)
+        self.target_actors = Actors.from_config(robots, obs_dim, action_dim, config)
+        self.target_critics = Critics(robots, obs_dim, action_dim, h, shared, config.goal_order)
         self.target_actors.load_state_dict(self.actors.state_dict())
         self.target_critics.load_state_dict(self.critics.state_dict())
         for p in list(self.target_actors.parameters()) + list(self.target_critics.parameters()):
@@ -412,7 +447,8 @@ class MADDPGTrainer:
         self.world = World(world_config, num_envs=config.num_envs, seed=config.seed)
         self.agent = MADDPG(world_config.robots, self.world.obs_dim, self.world.action_dim, config)
         self.buffer = ReplayBuffer(config.buffer_size, world_config.robots, self.world.obs_dim, self.world.action_dim,
-                                   per_robot_rewards=config.shaping_per_robot and config.shaping_weight > 0)
+                                   per_robot_rewards=(config.shaping_per_robot and config.shaping_weight > 0)
+                                   or (config.dense_per_robot and config.dense_weight > 0))
         self.steps = 0  # environment transitions collected
         self.total_timesteps = 0
         self.obs = self.world.reset()
@@ -454,8 +490,16 @@ class MADDPGTrainer:
                 rewards = rewards[:, None]
             rewards = rewards + shaping * (self.config.gamma * after - potential)
         if self.config.dense_weight:  # every robot's own coverage, not only the worst goal's (changes the optimum)
-            dense = assignment_potential(self.world, precision=self.config.shaping_precision)
-            rewards = rewards + self.config.dense_weight * (dense[:, None] if np.ndim(rewards) == 2 else dense)
+            dense = assignment_potential(self.world, precision=self.config.shaping_precision,
+                                         per_robot=self.config.dense_per_robot)
+            if dense.ndim == 2 and np.ndim(rewards) == 1:  # per-robot dense term: rewards (B, N)
+                rewards = rewards[:, None]
+            elif dense.ndim == 1 and np.ndim(rewards) == 2:
+                dense = dense[:, None]
+            rewards = rewards + self.config.dense_weight * dense
+        if self.config.effort_weight:  # robot n pays for its own force/torque (team mean for a team reward)
+            effort = np.square(actions).sum(axis=2)  # (B, N)
+            rewards = rewards - self.config.effort_weight * (effort if np.ndim(rewards) == 2 else effort.mean(axis=1))
         self.buffer.add(self.obs, actions, rewards, result.observations, result.terminated)
         return result
 

@@ -1,0 +1,109 @@
+"""``python -m evaluate.figures.training_curves --runs 'runs/*' --out DIR``: validation curves of training
+runs, mean +/- std over seeds (the paper's MARL+RVO vs C-PPO training figure).
+
+Runs (``evaluate/figures/runs.py``) are grouped by ``(robots, obstacles, dynamics)`` and method. For each
+``(dynamics, robots)`` two PNGs, one panel per obstacle count and one line per method:
+
+- ``training_success_<dynamics>_N<robots>.png``: validation success rate against environment steps;
+- ``training_return_<dynamics>_N<robots>.png``: validation mean team return against environment steps.
+
+Lines are the mean over the method's runs on the union of their validation steps (each run linearly
+interpolated inside its own step range, not extrapolated), bands +/- the population std; the legend
+gives the number of runs (seeds). ``training_curves.csv`` holds the plotted values (columns
+``robots, obstacles, dynamics, method, metric, step, mean, std, runs``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from evaluate.figures.common import method_color, plt, save_figure
+from evaluate.figures.runs import Structure, TrainingRun, group_runs, load_runs, mean_std
+
+METRICS: dict[str, tuple[str, str]] = {"success_rate": ("success", "validation success rate"),
+                                       "mean_return": ("return", "validation mean return")}
+CSV_COLUMNS: tuple[str, ...] = ("robots", "obstacles", "dynamics", "method", "metric", "step", "mean", "std", "runs")
+
+
+def curve_table(groups: dict[Structure, dict[str, list[TrainingRun]]]) -> list[dict[str, object]]:
+    """The plotted values: one row per ``(structure, method, metric, step)`` with mean, std and run count."""
+    rows: list[dict[str, object]] = []
+    for (robots, obstacles, dynamics), methods in groups.items():
+        for method, runs in methods.items():
+            for metric in METRICS:
+                steps, mean, std, count = mean_std([(r.steps, getattr(r, metric)) for r in runs])
+                rows += [{"robots": robots, "obstacles": obstacles, "dynamics": dynamics, "method": method,
+                          "metric": metric, "step": int(s), "mean": float(m), "std": float(d), "runs": int(n)}
+                         for s, m, d, n in zip(steps, mean, std, count)]
+    return rows
+
+
+def plot_metric(path: Path, rows: list[dict[str, object]], groups: dict[Structure, dict[str, list[TrainingRun]]],
+                robots: int, dynamics: str, metric: str) -> Path:
+    """One panel per obstacle count of ``(robots, dynamics)``: mean +/- std of ``metric`` per method."""
+    obstacle_counts = sorted(k for n, k, d in groups if (n, d) == (robots, dynamics))
+    figure, axes = plt.subplots(1, len(obstacle_counts), figsize=(max(5.5, 4.4 * len(obstacle_counts)), 3.8), squeeze=False,
+                                sharey=metric == "success_rate")
+    for ax, obstacles in zip(axes[0], obstacle_counts):
+        for method, runs in groups[(robots, obstacles, dynamics)].items():
+            mine = [r for r in rows if (r["robots"], r["obstacles"], r["dynamics"], r["method"], r["metric"])
+                    == (robots, obstacles, dynamics, method, metric)]
+            steps = np.array([r["step"] for r in mine], dtype=float) / 1e6
+            mean = np.array([r["mean"] for r in mine], dtype=float)
+            std = np.array([r["std"] for r in mine], dtype=float)
+            low, high = mean - std, mean + std
+            if metric == "success_rate":
+                low, high = np.clip(low, 0.0, 1.0), np.clip(high, 0.0, 1.0)
+            colour = method_color(method)
+            label = f"{method} ({len(runs)} seed{'s' if len(runs) != 1 else ''})"
+            ax.plot(steps, mean, color=colour, lw=1.8, label=label, marker="." if steps.size < 3 else None)
+            ax.fill_between(steps, low, high, color=colour, alpha=0.2, lw=0)
+        ax.set(title=f"{obstacles} obstacle{'s' if obstacles != 1 else ''}", xlabel="environment steps (millions)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="best")
+    axes[0][0].set_ylabel(METRICS[metric][1])
+    if metric == "success_rate":
+        axes[0][0].set_ylim(-0.02, 1.02)
+    figure.suptitle(f"{robots} robots, {dynamics}: mean +/- std over seeds", fontsize=11)
+    return save_figure(figure, path)
+
+
+def write_table(path: Path, rows: list[dict[str, object]]) -> Path:
+    with path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=CSV_COLUMNS)
+        writer.writeheader()
+        writer.writerows(rows)
+    return path
+
+
+def main(argv: Sequence[str] | None = None) -> list[Path]:
+    parser = argparse.ArgumentParser(prog="python -m evaluate.figures.training_curves",
+                                     description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", nargs="+", default=["runs/*"],
+                        help="run folders, folders of runs or glob patterns (quote them; default 'runs/*')")
+    parser.add_argument("--out", type=Path, default=Path("docs/figures"), help="output folder (default docs/figures)")
+    args = parser.parse_args(argv)
+    try:
+        groups = group_runs(load_runs(args.runs))
+    except ValueError as error:
+        parser.error(str(error))
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows = curve_table(groups)
+    paths = []
+    for robots, dynamics in sorted({(n, d) for n, _, d in groups}):
+        for metric, (short, _) in METRICS.items():
+            paths.append(plot_metric(args.out / f"training_{short}_{dynamics}_N{robots}.png", rows, groups,
+                                     robots, dynamics, metric))
+    paths.append(write_table(args.out / "training_curves.csv", rows))
+    for path in paths:
+        print(path)
+    return paths
+
+
+if __name__ == "__main__":
+    main()
