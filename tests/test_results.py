@@ -1,0 +1,265 @@
+"""evaluate.results: RESULTS.md from synthetic compare reports (paper table, verdicts, missing files, errors)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from evaluate import results as res
+
+WORLD = {"robots": 3, "obstacles": 3, "dynamics": "holonomic", "safety": "min", "bound": 1.0, "robot_radius": 0.05,
+         "obstacle_radius": 0.12, "goal_radius": 0.02, "sensing_radius": 0.2, "episode_length": 300, "dt": 0.1}
+
+
+def record(success_rate: float, ttg: float | None = 2.5, collisions: int = 0, collision_episodes: int = 0,
+           episodes: int = 500, per_episode: bool = True) -> dict:
+    """One method's compare record (same keys as evaluate.compare.summarize)."""
+    wins = round(success_rate * episodes)
+    times = {"mean": ttg, "median": ttg, "p25": ttg, "p75": ttg} if wins else dict.fromkeys(res.TIME_KEYS)
+    out = {"episodes": episodes, "success_rate": wins / episodes, "collisions": collisions,
+           "collision_episodes": collision_episodes, "time_to_goal": times, "projections_per_episode": 1.5,
+           "step_ms": 0.0125, "planning_ms": 0.1, "path_length": 2.4, "planning_failures": 0,
+           "failure_reasons": {}, "wall_time_s": 0.5}
+    if per_episode:
+        out["per_episode"] = {"success": [i < wins for i in range(episodes)],
+                              "time_to_goal_s": [ttg if i < wins else None for i in range(episodes)],
+                              "collisions": [0] * episodes}
+    return out
+
+
+def report(robots: int, obstacles: int, methods: dict, skipped: dict | None = None, dynamics: str = "holonomic",
+           episodes: int = 500) -> dict:
+    world = {**WORLD, "robots": robots, "obstacles": obstacles, "dynamics": dynamics}
+    return {"config": {"world": world, "episodes": episodes, "seed": 10000, "workers": 2,
+                       "methods": list(methods) + list(skipped or {})},
+            "methods": methods, "skipped": skipped or {}}
+
+
+def write(path: Path, data: dict | str) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(data if isinstance(data, str) else json.dumps(data, indent=2))
+    return path
+
+
+SKIP = {"cppo": "cppo: no checkpoint at ...; train one with:\n  python -m toolkit.train cppo ...",
+        "capt": "CAPT is not applicable: the workspace has 3 obstacles"}
+
+
+@pytest.fixture
+def tree(tmp_path: Path) -> Path:
+    """results/ with N3_K3 and N4_K3 compare files and an RVO/GAP-only baseline for N5_K3."""
+    results = tmp_path / "results"
+    write(results / "compare" / "N3_K3_holonomic.json", report(3, 3, {
+        "marl": record(0.9, ttg=2.0, collisions=37, collision_episodes=30), "marl-rvo": record(0.95, ttg=2.9),
+        "rvo": record(1.0, ttg=2.7), "gap": record(1.0, ttg=3.0)}, SKIP))
+    write(results / "compare" / "N4_K3_holonomic.json", report(4, 3, {
+        "marl": record(0.7, ttg=3.5, collisions=120, collision_episodes=90), "marl-rvo": record(0.5, ttg=3.1),
+        "rvo": record(1.0, ttg=2.7), "gap": record(1.0, ttg=3.0)}, SKIP))
+    write(results / "baselines" / "rvo_gap_N5_K3.json",
+          report(5, 3, {"rvo": record(1.0, ttg=2.9, per_episode=False), "gap": record(1.0, ttg=3.2, per_episode=False)}))
+    (tmp_path / "checkpoints").mkdir()
+    return tmp_path
+
+
+def render(tree: Path, **kw) -> str:
+    loaded = res.load_results(tree / "results", tree / "checkpoints")
+    return res.render(loaded, tree / "docs" / "figures", tree / "docs" / "RESULTS.md", kw.get("notes"), "2000-01-01")
+
+
+def test_paper_table_holds_our_numbers_next_to_the_paper(tree: Path) -> None:
+    text = render(tree)
+    assert "| MARL | 3 | 84 | 37 | 30 | 500 |" in text
+    assert "| MARL | 4 | 192 | 120 | 90 | 500 |" in text
+    assert "| MARL | 5 | 354 | not run | not run | not run |" in text
+    assert "| MARL+RVO | 3 | 0 | 0 | 0 | 500 |" in text
+    assert "| RVO | 5 | not reported | 0 | 0 | 500 |" in text  # filled in from the baseline file
+    assert "the paper reports 84 collisions over 500 runs; ours 37 collisions (30 episodes with one)" in text
+    # Main table: the record's numbers, and where they come from.
+    assert "| MARL | 500 | 90.0% | 37 | 30 | 2.00 | 2.00 | 2.00–2.00 | 1.5 | 0.0125 | `N3_K3_holonomic.json` |" in text
+    assert "| GAP | 500 | 100.0% | 0 | 0 | 3.20 | 3.20 | 3.20–3.20 | 1.5 | 0.0125 | `rvo_gap_N5_K3.json` |" in text
+
+
+def test_verdicts_follow_the_numbers(tree: Path) -> None:
+    verdicts = {c.key: c for c in res.claims(res.load_results(tree / "results", tree / "checkpoints"))}
+    # N3: MARL 2.0 s beats 2.7 / 2.9 / 3.0; N4: MARL 3.5 s is slower than RVO 2.7 s.
+    assert verdicts["marl_fastest"].verdict == "does not hold"
+    assert [e.endswith("→ holds") for e in verdicts["marl_fastest"].evidence] == [True, False]
+    assert "RVO 2.70 s (500/500 successful; on the 450 episodes both solved: 2.00 s vs 2.70 s)" in \
+        verdicts["marl_fastest"].evidence[0]
+    # MARL+RVO 2.9 s <= 1.1 * 2.7 s (N3) but 3.1 s > 2.97 s (N4).
+    assert [e.endswith("→ holds") for e in verdicts["marl_rvo_vs_planners"].evidence] == [True, False]
+    assert verdicts["marl_unsafe"].verdict == "holds" and verdicts["planners_safe"].verdict == "holds"
+    assert verdicts["marl_rvo_safe"].verdict == "holds"
+    assert verdicts["cppo_fails"].verdict == "not measured"  # C-PPO skipped everywhere
+    assert verdicts["marl_rvo_converges"].verdict == "does not hold"  # 50% on N4
+    assert verdicts["training_time_growth"].verdict == "not measured"
+
+    # Only N3: MARL fastest holds; a C-PPO that converges refutes "C-PPO does not converge".
+    (tree / "results" / "compare" / "N4_K3_holonomic.json").unlink()
+    path = tree / "results" / "compare" / "N3_K3_holonomic.json"
+    data = json.loads(path.read_text())
+    data["methods"]["cppo"] = record(0.95, ttg=2.6)
+    del data["skipped"]["cppo"]
+    write(path, data)
+    verdicts = {c.key: c for c in res.claims(res.load_results(tree / "results", tree / "checkpoints"))}
+    assert verdicts["marl_fastest"].verdict == "holds"
+    assert verdicts["marl_rvo_vs_planners"].verdict == "holds"
+    assert verdicts["cppo_fails"].verdict == "does not hold"
+    text = render(tree)
+    assert ("| MARL gives the best (lowest) time to goal, over its collision-free runs | "
+            "Sec. IV-B and Fig. fig:timeplots | **holds** |") in text
+    assert "C-PPO success 95.0% of 500 episodes (target 90.0%) → does not hold" in text
+
+    # A MARL with no successful episode leaves the time claims unmeasured.
+    data["methods"]["marl"] = record(0.0, collisions=400, collision_episodes=300)
+    data["methods"]["marl-rvo"] = record(0.0)
+    write(path, data)
+    verdicts = {c.key: c for c in res.claims(res.load_results(tree / "results", tree / "checkpoints"))}
+    assert verdicts["marl_fastest"].verdict == "not measured"
+    assert verdicts["marl_faster_than_marl_rvo"].verdict == "not measured"
+
+
+def test_missing_and_stale_configurations_are_listed_with_their_command(tree: Path) -> None:
+    text = render(tree)
+    compare_dir = (tree / "results" / "compare").as_posix()
+    missing = text.split("## Missing or stale results")[1].split("\n## ")[0]
+    assert (f"| N5_K3_holonomic | missing | `python -m evaluate.compare --robots 5 --obstacles 3 --dynamics holonomic "
+            f"--episodes 500 --workers 2 --json {compare_dir}/N5_K3_holonomic.json` |") in missing
+    assert "| N3_K3_unicycle | missing |" in missing and "| N3_K2_holonomic | missing |" in missing
+    assert "N3_K3_holonomic" not in missing.split("Methods skipped")[0]  # complete: measured or skipped
+    # A checkpoint shipped after the run makes the file stale.
+    write(tree / "checkpoints" / "cppo" / "N3_K3_holonomic" / "meta.json",
+          {"method": "cppo", "seed": 1, "command": "python -m toolkit.train cppo", "files": {"model.pt": "ab"}})
+    text = render(tree)
+    assert "| N3_K3_holonomic | skipped cppo but a checkpoint is shipped now |" in text
+
+
+def test_malformed_json_raises_an_error_naming_the_file(tree: Path, capsys) -> None:
+    bad = write(tree / "results" / "compare" / "N3_K3_unicycle.json", '{"config": {"world": ')
+    with pytest.raises(res.ResultsError, match="N3_K3_unicycle.json: not valid JSON"):
+        res.load_results(tree / "results", tree / "checkpoints")
+    assert res.main(["--results", str(tree / "results"), "--checkpoints", str(tree / "checkpoints"),
+                     "--out", str(tree / "out.md")]) == 2
+    assert str(bad) in capsys.readouterr().err and not (tree / "out.md").exists()
+    broken = report(3, 3, {"rvo": record(1.0)}, dynamics="unicycle")
+    del broken["methods"]["rvo"]["success_rate"]
+    write(bad, broken)
+    with pytest.raises(res.ResultsError, match=r"N3_K3_unicycle.json: .*'methods.rvo' has no 'success_rate'"):
+        res.load_results(tree / "results", tree / "checkpoints")
+    write(bad, report(4, 3, {"rvo": record(1.0)}, dynamics="unicycle"))
+    with pytest.raises(res.ResultsError, match="N3_K3_unicycle.json: its name says N3_K3_unicycle but it holds N4_K3"):
+        res.load_results(tree / "results", tree / "checkpoints")
+
+
+def test_rendering_twice_gives_the_same_file(tree: Path) -> None:
+    figures = tree / "docs" / "figures"
+    figures.mkdir(parents=True)
+    (figures / "time_to_goal.png").write_bytes(b"\x89PNG\r\n")
+    notes = write(tree / "notes.md", "Hand-written *notes*, kept verbatim.\n\n| a | b |\n")
+    write(tree / "results" / "bench.json", {"single_env": {"N3_K3": {"min": 12000.0}},
+                                            "peers": {"mpe2_simple_spread_N3": 3000.0},
+                                            "ratios": {"single_min_vs_mpe2": 4.0}})
+    meta = {"method": "marl-rvo", "seed": 7, "steps": 1000, "wall_time_s": 12.5, "command": "python -m toolkit.train x",
+            "evaluation": {"success_rate": 0.05, "episodes": 200, "step": 1000},
+            "algo": {"gamma": 0.95, "buffer_size": 100000, "batch_size": 256},
+            "world": {"reward": {"sparse": False}}, "versions": {"torch": "2.13.0+cpu"}}
+    folder = tree / "checkpoints" / "marl-rvo" / "N3_K3_holonomic"
+    write(folder / "meta.json", meta)
+    write(folder / "TRAINING.md", "- Seed 7. Training wall time: 1758 s (29.3 min).\n  - best: success 1.6% (8/500)\n")
+    out = tree / "docs" / "RESULTS.md"
+    argv = ["--results", str(tree / "results"), "--checkpoints", str(tree / "checkpoints"), "--figures-dir",
+            str(figures), "--notes", str(notes), "--out", str(out), "--date", "2000-01-01"]
+    assert res.main(argv) == 0
+    first = out.read_text()
+    assert res.main(argv) == 0
+    assert out.read_text() == first
+    assert first.count("Generated on 2000-01-01.") == 1
+    assert "**Time to goal over successful episodes per method and obstacle count (the paper's fig:timeplots)** " \
+           "(`time_to_goal.png`)\n\n![time_to_goal](figures/time_to_goal.png)" in first
+    assert first.rstrip("\n").endswith("Hand-written *notes*, kept verbatim.\n\n| a | b |")
+    assert "| `single_min_vs_mpe2` | single env steps/s, min projection, N3 K3, vs mpe2 simple_spread N3 | " \
+           "1.2e+04 | 3000 | 4× | higher |" in first
+    assert ("| MARL+RVO | N3_K3_holonomic | 7 | 1000 | 1758 | 12 | 5.0% of 200 at step 1000 | 1.6% of 500 (TRAINING.md) "
+            "| [TRAINING.md](../checkpoints/marl-rvo/N3_K3_holonomic/TRAINING.md) |") in first
+    assert "| minibatch | 1024 | 256 | no |" in first and "- minibatch: paper 1024, ours 256." in first
+
+
+def test_run_writes_missing_comparisons_through_the_compare_api(tree: Path, monkeypatch) -> None:
+    from evaluate import compare
+
+    calls = []
+
+    def fake(methods, config, episodes, seed, workers, progress=True):
+        calls.append((config.robots, config.obstacles, config.dynamics, episodes, seed, workers))
+        return report(config.robots, config.obstacles, {m: record(1.0, episodes=episodes) for m in ("rvo", "gap")},
+                      {m: "not applicable" for m in methods if m not in ("rvo", "gap")}, config.dynamics, episodes)
+
+    monkeypatch.setattr(compare, "compare", fake)
+    argv = ["--results", str(tree / "results"), "--checkpoints", str(tree / "checkpoints"), "--out",
+            str(tree / "RESULTS.md"), "--run", "--configs", "N3_K3_holonomic,N3_K3_unicycle", "--episodes", "4",
+            "--workers", "1", "--no-progress", "--date", "2000-01-01"]
+    assert res.main(argv) == 0
+    # N3_K3_holonomic is stale (500 episodes, not 4), the unicycle file is missing.
+    assert calls == [(3, 3, "holonomic", 4, 10000, 1), (3, 3, "unicycle", 4, 10000, 1)]
+    written = json.loads((tree / "results" / "compare" / "N3_K3_unicycle.json").read_text())
+    assert written["provenance"]["command"].startswith("python -m evaluate.compare --robots 3 --obstacles 3 "
+                                                       "--dynamics unicycle --episodes 4 --workers 1 --json ")
+    assert "3 robots, 3 obstacles, unicycle" in (tree / "RESULTS.md").read_text()
+    assert res.main(argv) == 0 and len(calls) == 2  # current now: nothing reruns
+
+
+def test_repository_results_render(tmp_path: Path) -> None:
+    root = Path(__file__).resolve().parents[1]
+    notes = root / "evaluate" / "results_notes.md"
+    assert "TODO" not in notes.read_text().upper()
+    text = res.render(res.load_results(root / "results", root / "checkpoints"), root / "docs" / "figures",
+                      tmp_path / "RESULTS.md", notes, "2000-01-01")
+    assert "## Collisions against the paper" in text and "| MARL | 3 | 84 |" in text
+    assert notes.read_text().rstrip("\n") in text
+
+
+def test_figures_option_calls_each_main_and_skips_missing_modules(tree: Path, monkeypatch) -> None:
+    import importlib.machinery
+    import sys
+    import types
+
+    seen = []
+    fake = types.ModuleType("evaluate.figures.fake_figure")
+    fake.__spec__ = importlib.machinery.ModuleSpec("evaluate.figures.fake_figure", None)
+    fake.main = lambda argv: seen.append(argv)
+    monkeypatch.setitem(sys.modules, "evaluate.figures.fake_figure", fake)
+    monkeypatch.setattr(res, "FIGURE_MODULES", ("fake_figure", "not_written_yet"))
+    figures = tree / "figs"
+    assert res.draw_figures(figures, tree / "results") == [
+        "evaluate.figures.fake_figure: drawn", "evaluate.figures.not_written_yet: skipped (module missing)"]
+    assert seen == [["--out", str(figures)]]
+    # time_to_goal reads the comparison files that carry per-episode outcomes instead of running its own.
+    argv, _ = res.figure_argv("time_to_goal", figures, tree / "results")
+    assert argv == ["--inputs", str(tree / "results" / "compare" / "N3_K3_holonomic.json"), "--out", str(figures),
+                    "--no-progress"]
+    (tree / "results" / "compare" / "N3_K3_holonomic.json").unlink()
+    argv, why = res.figure_argv("time_to_goal", figures, tree / "results")
+    assert argv is None and "--run" in why
+
+
+def test_times_are_compared_on_the_episodes_both_methods_solved(tree: Path) -> None:
+    """A MARL+RVO that solves only the 50 easy episodes is not credited for it; without per-episode outcomes
+    (older files) each method's own mean decides."""
+    rvo = record(1.0, ttg=None)
+    rvo["per_episode"]["time_to_goal_s"] = [1.5] * 50 + [2.8] * 450
+    rvo["time_to_goal"] = dict.fromkeys(res.TIME_KEYS, (50 * 1.5 + 450 * 2.8) / 500)  # 2.67 s
+    methods = {"marl-rvo": record(0.1, ttg=2.0), "rvo": rvo}
+    path = write(tree / "results" / "compare" / "N3_K3_holonomic.json", report(3, 3, methods, SKIP))
+    (tree / "results" / "compare" / "N4_K3_holonomic.json").unlink()
+    claim = {c.key: c for c in res.claims(res.load_results(tree / "results", tree / "checkpoints"))}
+    assert claim["marl_rvo_vs_planners"].verdict == "does not hold"  # 2.00 s > 1.1 x 1.50 s on the same episodes
+    assert "on the 50 episodes both solved: 2.00 s vs 1.50 s" in claim["marl_rvo_vs_planners"].evidence[0]
+    for record_ in methods.values():
+        del record_["per_episode"]
+    write(path, report(3, 3, methods, SKIP))
+    claim = {c.key: c for c in res.claims(res.load_results(tree / "results", tree / "checkpoints"))}
+    assert claim["marl_rvo_vs_planners"].verdict == "holds"  # 2.00 s <= 1.1 x 2.67 s
+    assert claim["marl_rvo_vs_planners"].evidence[0].startswith(
+        "N3_K3_holonomic: MARL+RVO 2.00 s (50/500 successful) vs RVO 2.67 s (500/500 successful) (comparable")
