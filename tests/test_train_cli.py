@@ -196,3 +196,18 @@ def test_config_overrides_and_errors() -> None:
         train.build_trainer(config | {"algo": {"nope": 1}}, WorldConfig())
     train_world, eval_world = train.world_configs(config)
     assert (train_world.safety, eval_world.safety) == ("sigmoid", "min")
+
+
+def test_config_base_inherits_and_overrides(tmp_path: Path) -> None:
+    marl, marl_rvo = train.load_config("marl"), train.load_config("marl-rvo")
+    assert marl["algo"] == marl_rvo["algo"]  # MARL differs from MARL+RVO only in the safety layer
+    assert (marl["train_safety"], marl["eval_safety"], marl["method"]) == ("none", "none", "marl")
+    assert marl_rvo["train_safety"] == "sigmoid"
+    user = tmp_path / "mine.yaml"
+    user.write_text("base: marl-rvo\nmethod: marl-rvo\nalgo:\n  hidden: 32\nworld:\n  reward:\n    heading_weight: 0.5\n")
+    mine = train.load_config("marl-rvo", user)
+    assert mine["algo"]["hidden"] == 32 and mine["algo"]["actor_reg"] == marl_rvo["algo"]["actor_reg"]
+    assert mine["world"]["reward"] == {**marl_rvo["world"]["reward"], "heading_weight": 0.5}
+    (tmp_path / "loop.yaml").write_text("base: loop\n")
+    with pytest.raises(SystemExit, match="base must name another"):
+        train.load_config("marl", tmp_path / "loop.yaml")

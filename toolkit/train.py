@@ -75,6 +75,14 @@ def load_config(method: str, path: str | Path | None = None) -> dict[str, Any]:
     if not isinstance(data, dict):
         raise SystemExit(f"config {path}: expected a mapping at the top level")
     data = _numbers(data)
+    base = data.pop("base", None)
+    if base is not None:  # "base: marl-rvo": start from that file (next to this one, else shipped), then override
+        if not isinstance(base, str) or base == path.stem:
+            raise SystemExit(f"config {path}: base must name another config file, got {base!r}")
+        sibling = path.parent / f"{base}.yaml"
+        parent = load_config(base, sibling if sibling.exists() else CONFIG_DIR / f"{base}.yaml")
+        parent.pop("method", None)
+        data = _merged(parent, data)
     unknown = sorted(set(data) - set(RUN_KEYS))
     if unknown:
         raise SystemExit(f"config {path}: unknown key(s) {unknown}; valid: {list(RUN_KEYS)}")
@@ -83,6 +91,14 @@ def load_config(method: str, path: str | Path | None = None) -> dict[str, Any]:
     data.setdefault("world", {})
     data.setdefault("algo", {})
     return data
+
+
+def _merged(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
+    """``base`` with ``override`` applied key by key (nested mappings merged, everything else replaced)."""
+    out = dict(base)
+    for key, value in override.items():
+        out[key] = _merged(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
 
 
 def _numbers(value: Any) -> Any:

@@ -5,7 +5,7 @@ method: marl-rvo
 algorithm: maddpg
 train_safety: sigmoid
 eval_safety: min
-timesteps: 16000000         # environment transitions (B per batched world step)
+timesteps: 20000000         # environment transitions (B per batched world step); runs are cut by --time-limit
 eval_every: 250000          # periodic validation (checkpoint selection), env transitions
 eval_episodes: 200
 eval_seed: 20000            # validation stream: episode i uses seed 20000 + i
@@ -23,22 +23,23 @@ world:                      # WorldConfig fields on top of the defaults (robots/
     sparse: true            # the bonus sharpens the value of actually terminating (tuning notes at the end)
 algo:                       # MADDPGConfig (toolkit/maddpg.py)
   gamma: 0.95
-  buffer_size: 100000
+  buffer_size: 1000000     # paper 1e5; 1e6 learned clearly better (3rd round notes)
   batch_size: 256           # paper 1024; 256 gives ~3x more updates per second (tuning notes)
   hidden: 64                # 2.5x cheaper per update than 128 (measured); 128 not tuned here
   actor_lr: 1.0e-3
   critic_lr: 1.0e-3
   tau: 0.01
   grad_clip: 0.5
-  actor_reg: 1.0e-3
+  actor_reg: 0.3           # weight of mean(pre_tanh^2): stops the bang-bang dithering at the goals (3rd round)
   reward_scale: 1.0
   shaping_weight: 1.0       # potential-based shaping (Ng et al. 1999), policy-invariant
   shaping_potential: assignment  # sum of the coverage metric along the best robot->goal assignment (maddpg.assignment_potential)
-  dense_weight: 0.5         # extra dense reward (not potential-based): 0.5 * that sum per step, so every robot's
-  shaping_precision: 1.0    # precision counts, not only the worst goal's; + a 1 - exp(-cost/epsilon) well per pair
+  dense_weight: 1.0         # extra dense reward (not potential-based): robot n's own term of the best assignment
+  dense_per_robot: true     # (critic n gets robot n's term), so every robot's precision counts, not only the
+  shaping_precision: 1.0    # worst goal's; + a 1 - exp(-cost/epsilon) well per pair
   noise_start: 0.3
   noise_end: 0.05
-  exploration_fraction: 0.5
+  exploration_fraction: 0.1  # noise 0.3 -> 0.05 over the first 2M transitions, then 0.05
   learning_starts: 25600
   train_every: 1
   updates_per_step: 1
