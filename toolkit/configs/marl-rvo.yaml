@@ -102,3 +102,25 @@ algo:                       # MADDPGConfig (toolkit/maddpg.py)
 #   with val return -125..-140 from 5M on (slower decay than before, still a decay). 500-episode test: best
 #   (2.25M) 1.6%, latest 0.2%, 0 collisions. Next suspects: the 1e5 replay buffer (only ~5 episodes per env,
 #   so the critic forgets once the policy narrows) and braking in the training world (15% of robot-steps at c=1000).
+
+# --- third round (session 2; same setup; 4M-transition schedules with the noise decayed over the first 2M,
+#     9-min limit, two runs sharing the 2 cores; validation = 200 episodes under the min projection) ------
+# All on top of the second round's final2_dense settings; "best" = best validation success, return at 4M.
+# - A: dense_per_robot (critic n gets robot n's own assignment term, dense_weight 1.0) + buffer 1e6:
+#   best 7.5% (3.25M). B: the same with the paper's 1e5 buffer: 0.5%, return -125 at 3.25M. The larger
+#   replay is the first change that clearly helped.
+# - Probe of A's best (failed episodes, min projection, after 300 steps): the robots sit 4.5-10 cm from
+#   their assigned goals (median 6.9 cm) moving at 0.33 m/s median (0.47 m/s without the safety layer):
+#   saturated +-1 forces dithering around the goal, not a safety-layer effect. The paper's holonomic law
+#   sets the velocity from the force each step (0.05 m per step at |a| = 1), so a bang-bang actor cannot
+#   settle inside the 5 cm coverage threshold.
+# - C: A + goal_order nearest (goal slots sorted per robot): worse (return -235 at 1.25M); H (nearest +
+#   actor_reg 0.3): worse again (-226 at 1.5M). The world's global goal order, the same for every robot,
+#   is what lets the shared actor settle on a labeling convention; sorting per robot removes it.
+# - D: A + actor_reg 0.1: best 35.5% (3.75M), return -71..-82 from 2M; its failed robots now stop 2-7 cm
+#   short (median 4.4 cm, speed 0.03 m/s): regularisation bias instead of dithering.
+#   E: A + effort_weight 0.1 (control cost in the reward instead): 5.5% at 2.5M, killed.
+#   F: A + actor_reg 0.5: slower start, 31% at 4M and still rising, best return (-60).
+#   G: D + shaping_precision 3: slower (0 at 1.75M), killed.
+# - Shipped setting: actor_reg 0.3 (between D and F), 1e6 buffer, per-robot dense term, noise decayed over
+#   the first 2M transitions, 40-minute run (checkpoints/marl-rvo/N3_K3_holonomic/TRAINING.md).
