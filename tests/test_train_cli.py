@@ -34,6 +34,11 @@ def run(method: str, out: Path, timesteps: int, *extra: str) -> int:
     return train.main([method, "--timesteps", str(timesteps), "--out", str(out), *tiny, *extra])
 
 
+def _act(policy, world: World) -> np.ndarray:
+    policy.reset(world, np.arange(world.num_envs))
+    return policy.act(world)
+
+
 def evaluations(out: Path) -> list[dict[str, str]]:
     with open(out / "evaluations.csv") as handle:
         return list(csv.DictReader(handle))
@@ -65,6 +70,14 @@ def test_short_training_run_writes_a_checkpoint_that_loads_and_acts(method: str,
     assert np.array_equal(actions, policy.act(world))  # deterministic
     result = evaluate(policy, world_config, episodes=3)
     assert result.info["safety"] == policy.safety
+
+    from toolkit.ship import ship  # shipping copies best/ and writes a record from the run's own files
+    shipped = ship(out, tmp_path / "shipped")
+    assert (shipped / "model.pt").read_bytes() == (out / "best" / "model.pt").read_bytes()
+    record = (shipped / "TRAINING.md").read_text()
+    assert meta["command"] in record and f"{steps:,} environment transitions" in record
+    assert np.array_equal(_act(make_policy(method, checkpoint=shipped), world),
+                          _act(make_policy(method, checkpoint=out / "best"), world))
 
 
 def test_same_seed_same_run_gives_identical_parameters(tmp_path: Path) -> None:
