@@ -111,6 +111,13 @@ def test_training_curves_group_runs_and_average_seeds(tmp_path) -> None:
     np.testing.assert_allclose(values("marl-rvo", "success_rate", obstacles=3), [(100, 0.0, 0.0, 1), (200, 0.1, 0.0, 1)])
     np.testing.assert_allclose(values("marl-rvo", "success_rate", dynamics="unicycle"), [(100, 0, 0, 1), (200, 0.2, 0, 1)])
 
+    # --max-steps: a common range for seeds trained with different budgets
+    with pytest.warns(UserWarning, match="starting"):
+        training_curves.main(["--runs", str(runs / "*"), "--max-steps", "200", "--out", str(tmp_path / "cut")])
+    rows = read_csv(tmp_path / "cut" / "training_curves.csv")
+    np.testing.assert_allclose(values("marl-rvo", "success_rate"), [(100, 0.2, 0.1, 2), (200, 0.4, 0.1, 2)])
+    np.testing.assert_allclose(values("cppo", "success_rate"), [(100, 0.0, 0.0, 1), (150, 0.0, 0.0, 1)])
+
 
 def test_training_figures_refuse_bad_runs(tmp_path, capsys) -> None:
     for command in (training_curves, training_time):

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 from pathlib import Path
 from typing import Sequence
 
@@ -73,6 +74,13 @@ def plot_metric(path: Path, rows: list[dict[str, object]], groups: dict[Structur
     return save_figure(figure, path)
 
 
+def truncated(run: TrainingRun, max_steps: int) -> TrainingRun:
+    """``run`` with its validations after ``max_steps`` environment steps dropped."""
+    keep = run.steps <= max_steps
+    return dataclasses.replace(run, steps=run.steps[keep], wall_time_s=run.wall_time_s[keep],
+                               success_rate=run.success_rate[keep], mean_return=run.mean_return[keep])
+
+
 def write_table(path: Path, rows: list[dict[str, object]]) -> Path:
     with path.open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=CSV_COLUMNS)
@@ -86,10 +94,17 @@ def main(argv: Sequence[str] | None = None) -> list[Path]:
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--runs", nargs="+", default=["runs/*"],
                         help="run folders, folders of runs or glob patterns (quote them; default 'runs/*')")
+    parser.add_argument("--max-steps", type=int, help="cut every run at this many environment steps (a common "
+                        "range when seeds ran for different budgets)")
     parser.add_argument("--out", type=Path, default=Path("docs/figures"), help="output folder (default docs/figures)")
     args = parser.parse_args(argv)
+    if args.max_steps is not None and args.max_steps < 1:
+        parser.error("--max-steps must be >= 1")
     try:
-        groups = group_runs(load_runs(args.runs))
+        runs = load_runs(args.runs)
+        if args.max_steps is not None:
+            runs = [truncated(run, args.max_steps) for run in runs]
+        groups = group_runs([run for run in runs if run.steps.size])
     except ValueError as error:
         parser.error(str(error))
     args.out.mkdir(parents=True, exist_ok=True)
