@@ -260,3 +260,22 @@ def test_per_robot_dense_term_and_effort_penalty_reach_each_robots_critic() -> N
                 - 0.5 * np.square(actions).sum(axis=2))
     assert per_robot.buffer.rewards.shape == (100, 3)
     assert np.allclose(per_robot.buffer.rewards[:4].double().numpy(), expected, atol=1e-5)
+
+
+def test_fine_goal_features_append_centimetre_offsets_to_actor_and_critic_inputs() -> None:
+    from envs.observation import GOAL_FEATURES, OWN_FEATURES
+    from toolkit.maddpg import GoalFeatures
+
+    world = World(WorldConfig(robots=3, obstacles=3), num_envs=4, seed=5)
+    obs = torch.as_tensor(world.reset())
+    features = GoalFeatures(3, fine_scale=0.05)
+    seen = features(obs)
+    assert features.extra == 6 and seen.shape == (4, 3, obs.shape[-1] + 6)
+    assert torch.equal(seen[..., :obs.shape[-1]], obs)
+    offsets = obs[..., OWN_FEATURES:OWN_FEATURES + 3 * GOAL_FEATURES].unflatten(-1, (3, GOAL_FEATURES))[..., :2]
+    assert torch.allclose(seen[..., obs.shape[-1]:], torch.tanh(offsets / 0.05).flatten(-2))
+    agent = MADDPG(3, obs.shape[-1], 3, MADDPGConfig(hidden=16, goal_fine_scale=0.05))
+    assert agent.actors.nets[0][0].in_features == obs.shape[-1] + 6
+    assert agent.act(obs.numpy()).shape == (4, 3, 3)
+    batch = Batch(obs=obs, actions=torch.zeros(4, 3, 3), rewards=torch.zeros(4), next_obs=obs, dones=torch.zeros(4))
+    assert np.isfinite(agent.update(batch)["loss/critic"])

@@ -87,6 +87,7 @@ class MADDPGConfig(DictConfig):
     shaping_precision: float = 0.0  # assignment potential only: weight of the extra near-goal well (see there)
     effort_weight: float = 0.0  # NOT potential-based: - effort_weight * |a_n|^2 per robot and step (control effort)
     goal_order: str = "global"  # goal slots as the actors/critics see them: "global" or "nearest" (order_goals)
+    goal_fine_scale: float = 0.0  # m; > 0 adds tanh(offset / scale) goal features (GoalFeatures); 0 = off
     dense_per_robot: bool = False  # critic n's dense term is robot n's own share of the best assignment (B, N)
     noise_start: float = 0.3  # Gaussian exploration std on actions in [-1, 1]
     noise_end: float = 0.05
@@ -112,7 +113,7 @@ class MADDPGConfig(DictConfig):
         for name in ("actor_lr", "critic_lr", "grad_clip", "reward_scale"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}: must be > 0, got {getattr(self, name)}")
-        for name in ("noise_start", "noise_end", "actor_reg", "learning_starts", "shaping_weight", "dense_weight", "shaping_precision", "effort_weight", "target_noise",
+        for name in ("noise_start", "noise_end", "actor_reg", "learning_starts", "shaping_weight", "dense_weight", "shaping_precision", "effort_weight", "goal_fine_scale", "target_noise",
                      "target_noise_clip"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
@@ -163,6 +164,35 @@ def order_goals(obs: torch.Tensor, robots: int, goal_order: str) -> torch.Tensor
     return torch.cat([obs[..., :start], goals.flatten(-2), obs[..., start + GOAL_FEATURES * robots:]], dim=-1)
 
 
+@dataclass(frozen=True)
+class GoalFeatures:
+    """How actors and critics see an observation: ``(..., obs_dim) -> (..., obs_dim + extra)``.
+
+    ``order``: the goal slots' order (``order_goals``). ``fine_scale > 0`` (m) appends
+    ``tanh(dx / fine_scale), tanh(dy / fine_scale)`` of every goal (``extra = 2 N``): the same offsets at
+    centimetre resolution, where coverage is decided, next to the metre-scale ones.
+    """
+
+    robots: int
+    order: str = "global"
+    fine_scale: float = 0.0
+
+    @classmethod
+    def from_config(cls, robots: int, config: "MADDPGConfig") -> "GoalFeatures":
+        return cls(robots, config.goal_order, config.goal_fine_scale)
+
+    @property
+    def extra(self) -> int:
+        return 2 * self.robots if self.fine_scale > 0 else 0
+
+    def __call__(self, obs: torch.Tensor) -> torch.Tensor:
+        obs = order_goals(obs, self.robots, self.order)
+        if self.fine_scale <= 0:
+            return obs
+        offsets = obs[..., OWN_FEATURES:OWN_FEATURES + GOAL_FEATURES * self.robots].unflatten(-1, (self.robots, GOAL_FEATURES))
+        return torch.cat([obs, torch.tanh(offsets[..., :2] / self.fine_scale).flatten(-2)], dim=-1)
+
+
 class Actors(nn.Module):
     """The team's decentralized deterministic policies: ``mu_n(o_n) = tanh(MLP_n(o_n))``.
 
@@ -172,19 +202,21 @@ class Actors(nn.Module):
     """
 
     def __init__(self, robots: int, obs_dim: int, action_dim: int, hidden: int, share_parameters: bool,
-                 goal_order: str = "global") -> None:
+                 features: GoalFeatures | None = None) -> None:
         super().__init__()
         self.robots, self.obs_dim, self.action_dim, self.shared = robots, obs_dim, action_dim, share_parameters
-        self.goal_order = goal_order
+        self.features = features or GoalFeatures(robots)
         extra = robots if share_parameters else 0
-        self.nets = nn.ModuleList(mlp(obs_dim + extra, hidden, action_dim) for _ in range(1 if share_parameters else robots))
+        in_dim = obs_dim + self.features.extra + extra
+        self.nets = nn.ModuleList(mlp(in_dim, hidden, action_dim) for _ in range(1 if share_parameters else robots))
 
     @classmethod
     def from_config(cls, robots: int, obs_dim: int, action_dim: int, config: "MADDPGConfig") -> "Actors":
-        return cls(robots, obs_dim, action_dim, config.hidden, config.share_parameters, config.goal_order)
+        return cls(robots, obs_dim, action_dim, config.hidden, config.share_parameters,
+                   GoalFeatures.from_config(robots, config))
 
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        obs = order_goals(obs, self.robots, self.goal_order)
+        obs = self.features(obs)
         if self.shared:
             b = obs.shape[0]
             index = torch.eye(self.robots, dtype=obs.dtype).expand(b, -1, -1)
@@ -202,16 +234,22 @@ class Critics(nn.Module):
     """
 
     def __init__(self, robots: int, obs_dim: int, action_dim: int, hidden: int, share_parameters: bool,
-                 goal_order: str = "global") -> None:
+                 features: GoalFeatures | None = None) -> None:
         super().__init__()
-        self.robots, self.shared, self.goal_order = robots, share_parameters, goal_order
-        in_dim = robots * (obs_dim + action_dim) + (robots if share_parameters else 0)
+        self.robots, self.shared = robots, share_parameters
+        self.features = features or GoalFeatures(robots)
+        in_dim = robots * (obs_dim + self.features.extra + action_dim) + (robots if share_parameters else 0)
         self.nets = nn.ModuleList(mlp(in_dim, hidden, 1) for _ in range(1 if share_parameters else robots))
+
+    @classmethod
+    def from_config(cls, robots: int, obs_dim: int, action_dim: int, config: "MADDPGConfig") -> "Critics":
+        return cls(robots, obs_dim, action_dim, config.hidden, config.share_parameters,
+                   GoalFeatures.from_config(robots, config))
 
     def forward(self, joint_obs: torch.Tensor, joint_actions: torch.Tensor) -> torch.Tensor:
         n_robots, b = self.robots, joint_obs.shape[0]
-        if self.goal_order != "global":
-            joint_obs = order_goals(joint_obs.reshape(b, n_robots, -1), n_robots, self.goal_order).reshape(b, -1)
+        if self.features != GoalFeatures(n_robots):
+            joint_obs = self.features(joint_obs.reshape(b, n_robots, -1)).reshape(b, -1)
         if joint_actions.dim() == 2:
             joint_actions = joint_actions.expand(n_robots, -1, -1)
         if self.shared:
@@ -291,11 +329,10 @@ class MADDPG(nn.Module):
     def __init__(self, robots: int, obs_dim: int, action_dim: int, config: MADDPGConfig) -> None:
         super().__init__()
         self.config, self.robots, self.obs_dim, self.action_dim = config, robots, obs_dim, action_dim
-        h, shared = config.hidden, config.share_parameters
         self.actors = Actors.from_config(robots, obs_dim, action_dim, config)
-        self.critics = Critics(robots, obs_dim, action_dim, h, shared, config.goal_order)
+        self.critics = Critics.from_config(robots, obs_dim, action_dim, config)
         self.target_actors = Actors.from_config(robots, obs_dim, action_dim, config)
-        self.target_critics = Critics(robots, obs_dim, action_dim, h, shared, config.goal_order)
+        self.target_critics = Critics.from_config(robots, obs_dim, action_dim, config)
         self.target_actors.load_state_dict(self.actors.state_dict())
         self.target_critics.load_state_dict(self.critics.state_dict())
         for p in list(self.target_actors.parameters()) + list(self.target_critics.parameters()):
