@@ -224,3 +224,21 @@ def test_config_base_inherits_and_overrides(tmp_path: Path) -> None:
     (tmp_path / "loop.yaml").write_text("base: loop\n")
     with pytest.raises(SystemExit, match="base must name another"):
         train.load_config("marl", tmp_path / "loop.yaml")
+
+
+def test_world_differences_warn_only_where_they_matter() -> None:
+    import warnings
+
+    from toolkit.checkpoint import check_world
+
+    meta = {"world": WorldConfig(safety="sigmoid").replace(max_speed=0.5).to_dict()}
+    meta["world"]["velocity_obstacle"] = {**meta["world"]["velocity_obstacle"], "sigmoid_sharpness": 1000.0}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the min projection does not read c: no warning
+        check_world(meta, WorldConfig(safety="min"))
+    with pytest.warns(UserWarning, match="sigmoid_sharpness"):
+        check_world(meta, WorldConfig(safety="sigmoid"))
+    with pytest.warns(UserWarning, match="max_speed"):
+        check_world(meta, WorldConfig(safety="min", max_speed=0.4))
+    with pytest.raises(CheckpointError, match="robots"):
+        check_world(meta, WorldConfig(robots=4))

@@ -242,8 +242,12 @@ def load_checkpoint(path: str | Path, method: str | None = None, world_config: A
 
 def check_world(meta: Mapping[str, Any], world_config: Any, where: Path | str = "checkpoint") -> None:
     """Raise ``CheckpointError`` if the checkpoint's world differs structurally from ``world_config``."""
-    saved = meta.get("world") or {}
+    saved = dict(meta.get("world") or {})
     current = world_config.to_dict()
+    if current.get("safety") != "sigmoid":  # the sharpness c only shapes the sigmoid projection: not used here
+        for world in (saved, current):
+            if isinstance(world.get("velocity_obstacle"), dict):
+                world["velocity_obstacle"] = {k: v for k, v in world["velocity_obstacle"].items() if k != "sigmoid_sharpness"}
     for name in STRUCTURAL_FIELDS:
         if saved.get(name) != current.get(name):
             raise CheckpointError(
