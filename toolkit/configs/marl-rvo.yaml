@@ -38,8 +38,8 @@ algo:                       # MADDPGConfig (toolkit/maddpg.py)
   dense_per_robot: true     # (critic n gets robot n's term), so every robot's precision counts, not only the
   shaping_precision: 1.0    # worst goal's; + a 1 - exp(-cost/epsilon) well per pair
   noise_start: 0.3
-  noise_end: 0.05
-  exploration_fraction: 0.1  # noise 0.3 -> 0.05 over the first 2M transitions, then 0.05
+  noise_end: 0.15          # 0.05 -> 0.15: robots kept exploring the last centimetres (3rd round, run L)
+  exploration_fraction: 0.1  # noise 0.3 -> 0.15 over the first 2M transitions, then 0.15
   learning_starts: 25600
   train_every: 1
   updates_per_step: 1
@@ -122,5 +122,16 @@ algo:                       # MADDPGConfig (toolkit/maddpg.py)
 #   E: A + effort_weight 0.1 (control cost in the reward instead): 5.5% at 2.5M, killed.
 #   F: A + actor_reg 0.5: slower start, 31% at 4M and still rising, best return (-60).
 #   G: D + shaping_precision 3: slower (0 at 1.75M), killed.
-# - Shipped setting: actor_reg 0.3 (between D and F), 1e6 buffer, per-robot dense term, noise decayed over
-#   the first 2M transitions, 40-minute run (checkpoints/marl-rvo/N3_K3_holonomic/TRAINING.md).
+# - The 40-min run with actor_reg 0.3 (15.7 min used, stopped on a plateau): test 38.6% (best at 4.75M).
+#   Probe of its failed episodes: a ring attractor. Robots placed 1 cm from their goal are pushed out
+#   (median action -0.21 towards the goal, i.e. 1 cm per step away), robots at 5-12 cm are pulled in;
+#   they settle 3-4 cm out, just outside coverage once the heading error is added. The per-step reward
+#   of the trainer itself is highest at the goal (probed), so this is the learned policy, and the states
+#   inside the ring were hardly in the replay: noise 0.05 moves a robot 2.5 mm per step.
+# - K: resume of that run with actor_reg 0.05 (fine-tuning): collapsed to 0-2% within 1M transitions.
+# - I/J: goal_fine_scale 0.05 (tanh(offset / 5 cm) goal features) with actor_reg 0.3 / 0.1: 1.5% / 0% at
+#   2.25-2.75M, worse than without; killed. Option kept, off by default.
+# - L: noise_end 0.15 (instead of 0.05): 54.5% at 2.5M, 61.5% at 4M (11.1 min, 3 runs sharing 2 cores);
+#   500-episode test of its best: 56.4%. M: noise_end 0.3 (constant noise): 35% at 2.25M, as L there.
+#   The ring is still there in L's failed episodes (1 cm -> pushed out 1.3 cm), but more episodes end
+#   before it matters. Shipped setting: noise_end 0.15 (checkpoints/marl-rvo/N3_K3_holonomic/TRAINING.md).
