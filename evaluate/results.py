@@ -25,6 +25,9 @@ Inputs (all optional; what is absent is reported as missing, with the command th
   of every module of ``FIGURE_MODULES`` that exists (``figure_argv``: ``--out FIGURES``; ``time_to_goal`` also
   gets ``--inputs`` with the N = 3, K = 2..4 comparison files, so it runs no evaluation of its own); a missing
   module, or ``time_to_goal`` without comparison files, is skipped with a note on the terminal.
+- ``RESULTS/training/<run>/{config.yaml,evaluations.csv,results.json}``: the records of the training runs
+  behind the checkpoints and the extra seeds (copied from ``runs/``, which is not committed); the training
+  curves (cut at ``CURVE_STEPS``) and the training-time figure (the ``*_K3_holonomic_s0`` runs) read them.
 - ``evaluate/results_notes.md``: hand-written notes, included verbatim in "Differences from the paper".
 
 Verdicts on the paper's claims are computed from the numbers only (``claims``). Time to goal counts successful
@@ -99,6 +102,7 @@ class ConfigKey:
 
 
 # --run: N = 3, 4, 5 with K = 3; N = 3 with K = 2, 4; N = 3, K = 3 unicycle (all methods each).
+CURVE_STEPS = 1_500_000  # training_curves: the extra seeds and obstacle counts ran this many transitions
 RUN_CONFIGS = (ConfigKey(3, 3, "holonomic"), ConfigKey(4, 3, "holonomic"), ConfigKey(5, 3, "holonomic"),
                ConfigKey(3, 2, "holonomic"), ConfigKey(3, 4, "holonomic"), ConfigKey(3, 3, "unicycle"))
 
@@ -962,6 +966,13 @@ def figure_argv(module_name: str, figures_dir: Path, results_dir: Path) -> tuple
         return ["--inputs", *inputs, *out, "--no-progress"], ""
     if module_name == "trajectories":
         return [*out, "--no-progress"], ""
+    if module_name in ("training_curves", "training_time"):
+        training = results_dir / "training"
+        if not any(training.glob("*/evaluations.csv")):
+            return None, f"needs run records in {show(training)}/<run>/ (config.yaml, evaluations.csv)"
+        if module_name == "training_curves":  # every run; cut at the shortest budget the seeds share
+            return ["--runs", str(training / "*"), "--max-steps", str(CURVE_STEPS), *out], ""
+        return ["--runs", str(training / "*_K3_holonomic_s0"), *out], ""  # the full-budget runs, N = 3, 4, 5
     return out, ""
 
 

@@ -242,6 +242,16 @@ def test_figures_option_calls_each_main_and_skips_missing_modules(tree: Path, mo
     (tree / "results" / "compare" / "N3_K3_holonomic.json").unlink()
     argv, why = res.figure_argv("time_to_goal", figures, tree / "results")
     assert argv is None and "--run" in why
+    # the training figures read the committed run records, the curves cut at the shared budget
+    argv, why = res.figure_argv("training_curves", figures, tree / "results")
+    assert argv is None and "training" in why
+    record_dir = tree / "results" / "training" / "marl-rvo_N3_K3_holonomic_s0"
+    record_dir.mkdir(parents=True)
+    (record_dir / "evaluations.csv").write_text("step\n")
+    argv, _ = res.figure_argv("training_curves", figures, tree / "results")
+    assert argv[:4] == ["--runs", str(tree / "results" / "training" / "*"), "--max-steps", str(res.CURVE_STEPS)]
+    argv, _ = res.figure_argv("training_time", figures, tree / "results")
+    assert argv[:2] == ["--runs", str(tree / "results" / "training" / "*_K3_holonomic_s0")]
 
 
 def test_times_are_compared_on_the_episodes_both_methods_solved(tree: Path) -> None:
