@@ -2,7 +2,7 @@ method: marl-rvo
 algorithm: maddpg
 train_safety: sigmoid
 eval_safety: min
-timesteps: 7019904
+timesteps: 20000000
 eval_every: 250000
 eval_episodes: 200
 eval_seed: 20000
@@ -35,7 +35,7 @@ algo:
   dense_per_robot: true
   shaping_precision: 1.0
   noise_start: 0.3
-  noise_end: 0.05
+  noise_end: 0.15
   exploration_fraction: 0.1
   learning_starts: 25600
   train_every: 1
