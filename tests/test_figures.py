@@ -152,10 +152,13 @@ def test_training_time_to_ninety_percent_of_best(tmp_path) -> None:
     assert image.shape == (570, 690, 3)  # one panel: holonomic, 2 obstacles
     rows = {Path(r["run"]).name: r for r in read_csv(paths[1])}
     assert {k: (rows[k]["converged"], rows[k]["convergence_minutes"], float(rows[k]["total_minutes"])) for k in rows} == \
-           {"a": ("True", "3.0", 4.0), "b": ("True", "2.0", 5.0), "c": ("True", "10.0", 10.0), "d": ("False", "", 10.0)}
+           {"a": ("True", "3.0", 4.0), "b": ("True", "2.0", 5.0), "c": ("False", "", 10.0), "d": ("False", "", 10.0)}
     assert float(rows["b"]["threshold"]) == pytest.approx(0.81) and float(rows["c"]["best_success_rate"]) == 0.4
-    assert float(rows["c"]["threshold"]) == pytest.approx(0.36)  # 0.2 < 0.36: converged only at 600 s
-    half = training_time.main(["--runs", str(runs / "c"), "--fraction", "0.5", "--out", str(tmp_path / "half")])
+    # c peaked at 0.4 < the 0.5 floor; without the floor it converges at 600 s (0.2 < 0.36 = 0.9 * 0.4)
+    floorless = training_time.main(["--runs", str(runs / "c"), "--min-success", "0", "--out", str(tmp_path / "nofloor")])
+    assert read_csv(floorless[1])[0]["convergence_minutes"] == "10.0"
+    half = training_time.main(["--runs", str(runs / "c"), "--fraction", "0.5", "--min-success", "0",
+                               "--out", str(tmp_path / "half")])
     assert read_csv(half[1])[0]["convergence_minutes"] == "1.0"  # 0.2 >= 0.5 * 0.4
     with pytest.raises(SystemExit):
         training_time.main(["--runs", str(runs), "--fraction", "0"])

@@ -4,9 +4,9 @@ against the number of robots.
 Convergence rule, per run (``evaluate/figures/runs.py``): with ``best`` the run's best validation success
 rate, the convergence time is the training wall time (minutes) of the first validation whose success rate
 is at least ``fraction * best`` (``--fraction``, default 0.9, i.e. 90% of the run's own best). A run whose
-best is 0 never converged: it is drawn as a hollow marker at its total training time (the wall time of
-its last validation) and listed as not converged. Note the rule is relative: a run whose best is 2% has
-converged once it reaches 1.8%.
+best is below ``min_success`` (``--min-success``, default 0.5) never converged: it is drawn as a hollow
+marker at its total training time (the wall time of its last validation) and listed as not converged, so
+a run that peaked at 2% does not count as converged at 1.8%.
 
 ``training_time.png``: one panel per ``(dynamics, obstacles)``; per method, one point per run (seed) and
 the mean over its converged runs at each robot count (line). ``training_time.csv``: one row per run
@@ -53,16 +53,19 @@ class Convergence:
                 "total_minutes": self.total_minutes}
 
 
-def convergence(run: TrainingRun, fraction: float = 0.9) -> Convergence:
-    """When ``run`` first reached ``fraction`` of its best validation success rate."""
+def convergence(run: TrainingRun, fraction: float = 0.9, min_success: float = 0.5) -> Convergence:
+    """When ``run`` first reached ``fraction`` of its best validation success rate (if that best is at
+    least ``min_success``)."""
     if not 0.0 < fraction <= 1.0:
         raise ValueError(f"fraction: must be in (0, 1], got {fraction}")
+    if not 0.0 <= min_success <= 1.0:
+        raise ValueError(f"min_success: must be in [0, 1], got {min_success}")
     if run.steps.size == 0:
         raise ValueError(f"{run.path}: no validation rows")
     best = float(run.success_rate.max())
     threshold = fraction * best
     total = float(run.wall_time_s[-1]) / 60.0
-    if best <= 0.0:
+    if best <= 0.0 or best < min_success:
         return Convergence(run, best, threshold, False, None, total)
     first = int(np.argmax(run.success_rate >= threshold - _TOLERANCE))
     return Convergence(run, best, threshold, True, float(run.wall_time_s[first]) / 60.0, total)
@@ -123,15 +126,19 @@ def main(argv: Sequence[str] | None = None) -> list[Path]:
                         help="run folders, folders of runs or glob patterns (quote them; default 'runs/*')")
     parser.add_argument("--fraction", type=float, default=0.9,
                         help="converged at this fraction of the run's best validation success rate (default 0.9)")
+    parser.add_argument("--min-success", type=float, default=0.5,
+                        help="a run whose best validation success is below this never converged (default 0.5)")
     parser.add_argument("--out", type=Path, default=Path("docs/figures"), help="output folder (default docs/figures)")
     args = parser.parse_args(argv)
     if not 0.0 < args.fraction <= 1.0:
         parser.error(f"--fraction must be in (0, 1], got {args.fraction}")
+    if not 0.0 <= args.min_success <= 1.0:
+        parser.error(f"--min-success must be in [0, 1], got {args.min_success}")
     try:
         runs = load_runs(args.runs)
     except ValueError as error:
         parser.error(str(error))
-    results = sorted((convergence(r, args.fraction) for r in runs),
+    results = sorted((convergence(r, args.fraction, args.min_success) for r in runs),
                      key=lambda c: (c.run.dynamics, c.run.obstacles, c.run.method, c.run.robots, c.run.seed, str(c.run.path)))
     args.out.mkdir(parents=True, exist_ok=True)
     paths = [plot(args.out / "training_time.png", results), write_table(args.out / "training_time.csv", results)]

@@ -34,7 +34,7 @@ algo:
   dense_per_robot: true
   shaping_precision: 1.0
   noise_start: 0.3
-  noise_end: 0.05
+  noise_end: 0.15
   exploration_fraction: 0.1
   learning_starts: 25600
   train_every: 1
