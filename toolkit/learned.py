@@ -15,7 +15,6 @@ the training-time sigmoid projection), ``"none"`` for MARL.
 
 from __future__ import annotations
 
-import shlex
 from pathlib import Path
 from typing import Any, Callable, ClassVar
 
@@ -34,10 +33,10 @@ def default_checkpoint(method: str, robots: int, obstacles: int, dynamics: str) 
 
 
 def train_command(method: str, robots: int, obstacles: int, dynamics: str) -> str:
-    out = default_checkpoint(method, robots, obstacles, dynamics)
+    """The commands that train a checkpoint and ship it where ``default_checkpoint`` looks."""
     run = f"runs/{method}_N{robots}_K{obstacles}_{dynamics}"
     return (f"python -m toolkit.train {method} --robots {robots} --obstacles {obstacles} --dynamics {dynamics} "
-            f"--out {run} && mkdir -p {shlex.quote(str(out))} && cp {run}/best/* {shlex.quote(str(out))}/")
+            f"--out {run} && python -m toolkit.ship {run}")
 
 
 class CallablePolicy(Policy):
