@@ -102,7 +102,7 @@ class ConfigKey:
 
 
 # --run: N = 3, 4, 5 with K = 3; N = 3 with K = 2, 4; N = 3, K = 3 unicycle (all methods each).
-CURVE_STEPS = 1_500_000  # training_curves: the extra seeds and obstacle counts ran this many transitions
+CURVE_STEPS = 1_000_000  # training_curves: the extra seeds and obstacle counts ran this many transitions (C-PPO 0.5M)
 RUN_CONFIGS = (ConfigKey(3, 3, "holonomic"), ConfigKey(4, 3, "holonomic"), ConfigKey(5, 3, "holonomic"),
                ConfigKey(3, 2, "holonomic"), ConfigKey(3, 4, "holonomic"), ConfigKey(3, 3, "unicycle"))
 
