@@ -5,7 +5,7 @@ behaviour (assignment, ORCA, planning, tracking, scenario sampling or noise). If
 alter behaviour, re-pin the numbers with the command in ``results/README.md`` and say why in the commit.
 The shipped learned checkpoints (``checkpoints/``) are pinned the same way on ``LEARNED_EPISODES``
 episodes: collisions (MARL+RVO and C-PPO must have 0: the min projection at inference; MARL's count is
-its recorded value), successes and total steps. Re-pin with ``python tests/test_regression.py`` after
+its recorded value), successes and total steps. Re-pin with ``PYTHONPATH=. python tests/test_regression.py`` after
 shipping a new checkpoint, and say why in the commit.
 """
 
@@ -30,9 +30,21 @@ PINNED = {
 LEARNED_EPISODES = 100
 # (method, robots, obstacles, dynamics) -> (collisions, successes, total steps), evaluation seed 10000
 LEARNED_PINNED = {
+    ("cppo", 3, 2, "holonomic"): (0, 0, 30000),
     ("cppo", 3, 3, "holonomic"): (0, 3, 29408),
-    ("marl", 3, 3, "holonomic"): (245, 0, 29475),
-    ("marl-rvo", 3, 3, "holonomic"): (0, 43, 19042),
+    ("cppo", 3, 3, "unicycle"): (0, 0, 30000),
+    ("cppo", 3, 4, "holonomic"): (0, 0, 30000),
+    ("marl", 3, 2, "holonomic"): (178, 0, 30000),
+    ("marl", 3, 3, "holonomic"): (213, 2, 28001),
+    ("marl", 3, 4, "holonomic"): (256, 0, 30000),
+    ("marl", 4, 3, "holonomic"): (340, 0, 30000),
+    ("marl", 5, 3, "holonomic"): (449, 0, 30000),
+    ("marl-rvo", 3, 2, "holonomic"): (0, 62, 13688),
+    ("marl-rvo", 3, 3, "holonomic"): (0, 93, 5343),
+    ("marl-rvo", 3, 3, "unicycle"): (0, 0, 30000),
+    ("marl-rvo", 3, 4, "holonomic"): (0, 78, 9776),
+    ("marl-rvo", 4, 3, "holonomic"): (0, 2, 29487),
+    ("marl-rvo", 5, 3, "holonomic"): (0, 0, 30000),
 }
 SAFE_AT_INFERENCE = ("marl-rvo", "cppo")
 
