@@ -102,6 +102,7 @@ class ConfigKey:
 
 
 # --run: N = 3, 4, 5 with K = 3; N = 3 with K = 2, 4; N = 3, K = 3 unicycle (all methods each).
+MADDPG_BENCH = "bench_maddpg.json"  # python -m evaluate.bench --only maddpg_... (RESULTS/)
 CURVE_STEPS = 1_000_000  # training_curves: the extra seeds and obstacle counts ran this many transitions (C-PPO 0.5M)
 RUN_CONFIGS = (ConfigKey(3, 3, "holonomic"), ConfigKey(4, 3, "holonomic"), ConfigKey(5, 3, "holonomic"),
                ConfigKey(3, 2, "holonomic"), ConfigKey(3, 4, "holonomic"), ConfigKey(3, 3, "unicycle"))
@@ -800,6 +801,16 @@ def section_bench(results: Results) -> list[str]:
     lines += ["", "All measurements:", ""]
     lines += table(["measure", "value"], [[f"`{k}`", _number(v)] for k, v in _flatten(
         {k: v for k, v in bench.items() if k != "ratios"})])
+    extra = results.results_dir / MADDPG_BENCH
+    if extra.is_file():  # MADDPG speed, measured in a run of its own (no peer to compare with)
+        data = load_json(extra)
+        if not isinstance(data, dict):
+            raise ResultsError(f"{extra}: not a bench report (top level is not an object)")
+        lines += ["", f"MADDPG update rounds per second (batch 1024; `paper`: hidden 128, one network per robot; "
+                  f"`shipped`: hidden 64, shared) and training env-steps/s of the shipped MARL+RVO YAML, from "
+                  f"`{show(extra)}` (`python -m evaluate.bench --only maddpg_updates_per_s_B1024,"
+                  f"maddpg_training_env_steps_per_s --seconds 3 --json {show(extra)}`):", ""]
+        lines += table(["measure", "value"], [[f"`{k}`", _number(v)] for k, v in _flatten(data)])
     return lines
 
 

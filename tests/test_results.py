@@ -273,3 +273,16 @@ def test_times_are_compared_on_the_episodes_both_methods_solved(tree: Path) -> N
     assert claim["marl_rvo_vs_planners"].verdict == "holds"  # 2.00 s <= 1.1 x 2.67 s
     assert claim["marl_rvo_vs_planners"].evidence[0].startswith(
         "N3_K3_holonomic: MARL+RVO 2.00 s (50/500 successful) vs RVO 2.67 s (500/500 successful) (comparable")
+
+
+def test_maddpg_bench_file_is_listed_and_a_malformed_one_named(tmp_path: Path) -> None:
+    results_dir = tmp_path / "results"
+    results_dir.mkdir()
+    (results_dir / "bench.json").write_text(json.dumps({"single_env": {"N3_K3": {"min": 10.0}}}))
+    (results_dir / res.MADDPG_BENCH).write_text(json.dumps({"maddpg_updates_per_s_B1024": {"N3": {"paper": 33.9}}}))
+    loaded = res.load_results(results_dir, tmp_path / "checkpoints")
+    text = "\n".join(res.section_bench(loaded))
+    assert "`maddpg_updates_per_s_B1024.N3.paper` | 33.9" in text
+    (results_dir / res.MADDPG_BENCH).write_text("[1, 2]")
+    with pytest.raises(res.ResultsError, match=res.MADDPG_BENCH):
+        res.section_bench(loaded)
