@@ -135,3 +135,7 @@ algo:                       # MADDPGConfig (toolkit/maddpg.py)
 #   500-episode test of its best: 56.4%. M: noise_end 0.3 (constant noise): 35% at 2.25M, as L there.
 #   The ring is still there in L's failed episodes (1 cm -> pushed out 1.3 cm), but more episodes end
 #   before it matters. Shipped setting: noise_end 0.15 (checkpoints/marl-rvo/N3_K3_holonomic/TRAINING.md).
+# - Final (these defaults): python -m toolkit.train marl-rvo --robots 3 --obstacles 3 --seed 0 --time-limit 20
+#   -> validation 93.5% at 8.0M transitions; 500-episode test 90.0% (best), 89.0% (last), 0 collisions, 20.0 min.
+#   The same YAML for 10 min gave 63.2% (K = 2) and 73.6% (K = 4); 15 min gave 2.2% (N = 4), 0% (N = 5) and
+#   0% (unicycle).
