@@ -126,6 +126,11 @@ class MADDPGConfig(DictConfig):
         if not 0.0 <= self.exploration_fraction <= 1.0:
             raise ValueError(f"exploration_fraction: must lie in [0, 1], got {self.exploration_fraction}")
 
+    @property
+    def per_robot_rewards(self) -> bool:
+        """Whether critic ``n`` gets its own reward (``(B, N)`` in the buffer) instead of the team's ``(B,)``."""
+        return (self.shaping_per_robot and self.shaping_weight > 0) or (self.dense_per_robot and self.dense_weight > 0)
+
 
 
 # --- seeding (the one place) -----------------------------------------------------------------------
@@ -238,6 +243,7 @@ class Critics(nn.Module):
         super().__init__()
         self.robots, self.shared = robots, share_parameters
         self.features = features or GoalFeatures(robots)
+        self._transform = self.features != GoalFeatures(robots)  # False: the observation as it is
         in_dim = robots * (obs_dim + self.features.extra + action_dim) + (robots if share_parameters else 0)
         self.nets = nn.ModuleList(mlp(in_dim, hidden, 1) for _ in range(1 if share_parameters else robots))
 
@@ -248,7 +254,7 @@ class Critics(nn.Module):
 
     def forward(self, joint_obs: torch.Tensor, joint_actions: torch.Tensor) -> torch.Tensor:
         n_robots, b = self.robots, joint_obs.shape[0]
-        if self.features != GoalFeatures(n_robots):
+        if self._transform:
             joint_obs = self.features(joint_obs.reshape(b, n_robots, -1)).reshape(b, -1)
         if joint_actions.dim() == 2:
             joint_actions = joint_actions.expand(n_robots, -1, -1)
@@ -437,6 +443,23 @@ def coverage_potential(world: World) -> np.ndarray:
     return -(distance.min(axis=1) + heading).sum(axis=1)
 
 
+def assignment_terms(world: World, precision: float = 0.0) -> np.ndarray:
+    """Each robot's term of ``assignment_potential`` ``(B, N)``: minus its coverage metric (plus well) to the
+    goal the best assignment gives it; the terms sum to the team potential."""
+    import itertools
+
+    cost = world.goal_distances() + world.heading_distances()  # (B, robots, goals)
+    n = cost.shape[1]
+    perms = _PERMUTATIONS.get(n)
+    if perms is None:
+        perms = _PERMUTATIONS[n] = np.array(list(itertools.permutations(range(n))), dtype=np.intp)  # (P, n)
+    pair = cost[:, np.arange(n)[None, :], perms]  # (B, P, n)
+    if precision:
+        pair = pair + precision * -np.expm1(-pair / world.config.coverage_threshold)
+    best = pair.sum(axis=2).argmin(axis=1)
+    return -pair[np.arange(pair.shape[0]), best]
+
+
 def assignment_potential(world: World, precision: float = 0.0, per_robot: bool = False) -> np.ndarray:
     """``Phi(s) = -min_sigma sum_i (|p_i - g_sigma(i)| + D_c(i, sigma(i)))`` ``(B,)`` over permutations sigma.
 
@@ -448,22 +471,10 @@ def assignment_potential(world: World, precision: float = 0.0, per_robot: bool =
     ``precision > 0`` adds a well ``precision * (1 - exp(-cost / epsilon))`` per assigned pair (``epsilon``
     the world's coverage threshold): the last few centimetres, where coverage is decided, are worth
     ``precision`` more, so the critic sees a gradient there larger than its error (still potential-based).
-    ``per_robot`` returns each robot's own term ``(B, N)`` (shaping critic ``n`` with robot ``n``'s progress only).
+    ``per_robot`` returns each robot's own term ``(B, N)`` (``assignment_terms``).
     """
-    import itertools
-
-    cost = world.goal_distances() + world.heading_distances()  # (B, robots, goals)
-    n = cost.shape[1]
-    perms = _PERMUTATIONS.get(n)
-    if perms is None:
-        perms = _PERMUTATIONS[n] = np.array(list(itertools.permutations(range(n))), dtype=np.intp)  # (P, n)
-    pair = cost[:, np.arange(n)[None, :], perms]  # (B, P, n)
-    if precision:
-        pair = pair + precision * -np.expm1(-pair / world.config.coverage_threshold)
-    if per_robot:  # (B, robots): robot i's term of the best assignment (the terms sum to the team potential)
-        best = pair.sum(axis=2).argmin(axis=1)
-        return -pair[np.arange(pair.shape[0]), best]
-    return -pair.sum(axis=2).min(axis=1)
+    terms = assignment_terms(world, precision)
+    return terms if per_robot else terms.sum(axis=1)
 
 
 _PERMUTATIONS: dict[int, np.ndarray] = {}
@@ -484,8 +495,7 @@ class MADDPGTrainer:
         self.world = World(world_config, num_envs=config.num_envs, seed=config.seed)
         self.agent = MADDPG(world_config.robots, self.world.obs_dim, self.world.action_dim, config)
         self.buffer = ReplayBuffer(config.buffer_size, world_config.robots, self.world.obs_dim, self.world.action_dim,
-                                   per_robot_rewards=(config.shaping_per_robot and config.shaping_weight > 0)
-                                   or (config.dense_per_robot and config.dense_weight > 0))
+                                   per_robot_rewards=config.per_robot_rewards)
         self.steps = 0  # environment transitions collected
         self.total_timesteps = 0
         self.obs = self.world.reset()
@@ -511,32 +521,41 @@ class MADDPGTrainer:
         return np.clip(actions + self.noise_std() * self.rng.standard_normal(actions.shape), -1.0, 1.0)
 
     def _step_and_store(self, actions: np.ndarray) -> Any:
-        """Step the world with the raw actions and store the transitions (shaped rewards if enabled)."""
-        shaping = self.config.shaping_weight
-        phi = POTENTIALS[self.config.shaping_potential]
-        if self.config.shaping_precision or self.config.shaping_per_robot:
-            phi = functools.partial(assignment_potential, precision=self.config.shaping_precision,
-                                    per_robot=self.config.shaping_per_robot)
-        potential = phi(self.world) if shaping else None
+        """Step the world with the raw actions and store the transitions (reward terms of the config).
+
+        Rewards are ``(B,)`` (team) or, with ``config.per_robot_rewards``, ``(B, N)``: the team reward for
+        every critic plus the per-robot terms; team terms are broadcast to every robot.
+        """
+        c = self.config
+        assignment = c.shaping_potential == "assignment"
+        terms = functools.partial(assignment_terms, precision=c.shaping_precision)  # (B, N), see there
+
+        def potential() -> np.ndarray:  # shaping potential Phi, (B,) or (B, N) with shaping_per_robot
+            if not assignment:
+                return POTENTIALS[c.shaping_potential](self.world)
+            per_robot = terms(self.world)
+            return per_robot if c.shaping_per_robot else per_robot.sum(axis=1)
+
+        before = potential() if c.shaping_weight else None
         result = self.world.step(actions)
-        rewards = result.rewards
-        if shaping:  # Phi(terminal) = 0 keeps the shaping policy-invariant in episodic tasks
-            after = phi(self.world)
+        rewards = result.rewards[:, None] if c.per_robot_rewards else result.rewards
+
+        def add(total: np.ndarray, term: np.ndarray) -> np.ndarray:  # a (B,) term reaches every robot's reward
+            return total + (term[:, None] if total.ndim == 2 and term.ndim == 1 else term)
+
+        after_terms = terms(self.world) if c.dense_weight or (c.shaping_weight and assignment) else None
+        if c.shaping_weight:  # Phi(terminal) = 0 keeps the shaping policy-invariant in episodic tasks
+            if assignment:
+                after = after_terms if c.shaping_per_robot else after_terms.sum(axis=1)
+            else:
+                after = potential()
             after = np.where(result.terminated.reshape((-1,) + (1,) * (after.ndim - 1)), 0.0, after)
-            if after.ndim == 2:  # per-robot shaping: rewards (B, N), team reward + robot n's own shaping
-                rewards = rewards[:, None]
-            rewards = rewards + shaping * (self.config.gamma * after - potential)
-        if self.config.dense_weight:  # every robot's own coverage, not only the worst goal's (changes the optimum)
-            dense = assignment_potential(self.world, precision=self.config.shaping_precision,
-                                         per_robot=self.config.dense_per_robot)
-            if dense.ndim == 2 and np.ndim(rewards) == 1:  # per-robot dense term: rewards (B, N)
-                rewards = rewards[:, None]
-            elif dense.ndim == 1 and np.ndim(rewards) == 2:
-                dense = dense[:, None]
-            rewards = rewards + self.config.dense_weight * dense
-        if self.config.effort_weight:  # robot n pays for its own force/torque (team mean for a team reward)
+            rewards = add(rewards, c.shaping_weight * (c.gamma * after - before))
+        if c.dense_weight:  # every robot's own coverage, not only the worst goal's (changes the optimum)
+            rewards = add(rewards, c.dense_weight * (after_terms if c.dense_per_robot else after_terms.sum(axis=1)))
+        if c.effort_weight:  # robot n pays for its own force/torque (team mean for a team reward)
             effort = np.square(actions).sum(axis=2)  # (B, N)
-            rewards = rewards - self.config.effort_weight * (effort if np.ndim(rewards) == 2 else effort.mean(axis=1))
+            rewards = rewards - c.effort_weight * (effort if rewards.ndim == 2 else effort.mean(axis=1))
         self.buffer.add(self.obs, actions, rewards, result.observations, result.terminated)
         return result
 
@@ -616,9 +635,7 @@ class MADDPGTrainer:
 
     def _refill(self, transitions: int) -> None:
         while self.buffer.size < min(transitions, self.config.buffer_size):
-            actions = np.clip(self.agent.act(self.obs) + self.noise_std() * self.rng.standard_normal(
-                self.obs.shape[:2] + (self.world.action_dim,)), -1.0, 1.0)
-            result = self._step_and_store(actions)
+            result = self._step_and_store(self.explore(self.obs))
             done = np.flatnonzero(result.terminated | result.truncated)
             self.obs = result.observations if not done.size else self.world.reset(env_ids=done)
 
