@@ -18,7 +18,8 @@ Inputs (all optional; what is absent is reported as missing, with the command th
 - ``RESULTS/baselines/*.json``: older compare reports (RVO and GAP for N = 3..5, K = 2..4, holonomic). A
   method measured in ``compare/`` takes precedence; a baseline file only fills in methods it lacks.
 - ``RESULTS/bench.json``: ``python -m evaluate.bench --peers`` (speed ratios against the peers).
-- ``CHECKPOINTS/<method>/<config>/meta.json`` (+ ``TRAINING.md``, optionally the run's ``results.json``):
+- ``CHECKPOINTS/<method>/<config>/meta.json`` (+ ``TRAINING.md`` and the run's ``results.json``, as
+  ``python -m toolkit.ship`` writes them):
   the training record of every shipped checkpoint, and the hashes that decide staleness. ``--run`` always
   evaluates the repository's own ``checkpoints/`` (that is where ``evaluate.compare`` loads them from).
 - ``FIGURES/*.png``: embedded with links relative to the output file. ``--figures`` first calls ``main(argv)``
@@ -238,19 +239,6 @@ def load_results(results_dir: Path, checkpoints_dir: Path) -> Results:
     return Results(configs, bench, load_checkpoints(checkpoints_dir), results_dir, checkpoints_dir)
 
 
-def _training_md(text: str) -> dict[str, Any]:
-    """Total wall time and test success as TRAINING.md states them (``best:`` line of the test)."""
-    out: dict[str, Any] = {}
-    wall = re.search(r"[Tt]raining wall time:\s*([\d,]+(?:\.\d+)?)\s*s\b", text)
-    if wall:
-        out["wall_time_s"] = float(wall[1].replace(",", ""))
-    test = re.search(r"\bbest:\s*success\s*([\d.]+)%\s*\((\d+)/(\d+)\)", text)
-    if test:
-        out["test_success_rate"] = int(test[2]) / int(test[3])
-        out["test_episodes"] = int(test[3])
-    return out
-
-
 def load_checkpoints(checkpoints_dir: Path) -> list[dict[str, Any]]:
     """One record per ``<method>/<config>/meta.json``: command, seed, steps, wall time, validation and test."""
     records = []
@@ -271,10 +259,7 @@ def load_checkpoints(checkpoints_dir: Path) -> list[dict[str, Any]]:
                 raise ResultsError(f"{results_path}: not a training results.json (top level is not an object)")
             best = run.get("test_best") or run.get("test_latest") or {}
             record.update(wall_time_s=run.get("wall_time_s"), test_success_rate=best.get("success_rate"),
-                          test_episodes=best.get("episodes"), test_source="results.json")
-        elif record["training_md"] is not None:
-            parsed = _training_md(record["training_md"].read_text())
-            record.update(parsed, test_source="TRAINING.md" if "test_success_rate" in parsed else None)
+                          test_episodes=best.get("episodes"))
         records.append(record)
     return records
 
@@ -736,7 +721,7 @@ def section_training(results: Results, out_dir: Path) -> list[str]:
     rows = []
     for r in results.checkpoints:
         validation = r["validation"]
-        test = (f"{pct(r['test_success_rate'])} of {r.get('test_episodes')} ({r['test_source']})"
+        test = (f"{pct(r['test_success_rate'])} of {r.get('test_episodes')}"
                 if r.get("test_success_rate") is not None else "not recorded")
         wall = f"{r['wall_time_s']:.0f}" if r.get("wall_time_s") is not None else "not recorded"
         at_ckpt = f"{r['checkpoint_wall_time_s']:.0f}" if r.get("checkpoint_wall_time_s") is not None else "–"
