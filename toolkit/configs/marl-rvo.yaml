@@ -125,9 +125,11 @@ algo:                       # MADDPGConfig (toolkit/maddpg.py)
 # - The 40-min run with actor_reg 0.3 (15.7 min used, stopped on a plateau): test 38.6% (best at 4.75M).
 #   Probe of its failed episodes: a ring attractor. Robots placed 1 cm from their goal are pushed out
 #   (median action -0.21 towards the goal, i.e. 1 cm per step away), robots at 5-12 cm are pulled in;
-#   they settle 3-4 cm out, just outside coverage once the heading error is added. The per-step reward
-#   of the trainer itself is highest at the goal (probed), so this is the learned policy, and the states
-#   inside the ring were hardly in the replay: noise 0.05 moves a robot 2.5 mm per step.
+#   they settle 3-4 cm out, just outside coverage once the heading error is added. The trainer's per-step
+#   reward for a robot held at r from its goal (probed, zero action, 64 envs) is flat inside 1 cm
+#   (-1.23 at 0, -1.22 at 1 cm) and falls beyond (-1.36 at 2 cm, -1.63 at 3 cm): it does not push robots
+#   out, so the ring is the learned policy, and the states inside it were hardly in the replay (noise 0.05
+#   moves a robot 2.5 mm per step).
 # - K: resume of that run with actor_reg 0.05 (fine-tuning): collapsed to 0-2% within 1M transitions.
 # - I/J: goal_fine_scale 0.05 (tanh(offset / 5 cm) goal features) with actor_reg 0.3 / 0.1: 1.5% / 0% at
 #   2.25-2.75M, worse than without; killed. Option kept, off by default.
