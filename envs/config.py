@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
-from planners.velocity_obstacle import VelocityObstacleConfig
+from envs.velocity_obstacle import VelocityObstacleConfig
 
 SAFETY_MODES: tuple[str, ...] = ("none", "sigmoid", "min")
 
@@ -115,7 +115,7 @@ class WorldConfig:
             _require(isinstance(value, (int, float)) and math.isfinite(value) and value >= 0, name, f"must be finite and >= 0, got {value!r}")
         _require(self.robot_radius + self.collision_margin < self.bound, "robot_radius", "robot does not fit in the workspace")
         # One step must not carry two robots through the sensing range: the safety layer only sees
-        # entities within it (see planners/velocity_obstacle.py and envs/safety.py).
+        # entities within it (see envs/velocity_obstacle/ and envs/safety.py).
         _require(2 * self.max_speed * self.dt < self.sensing_radius - self.robot_radius - self.collision_margin,
                  "max_speed", "two robots closing at max_speed could cross the sensing range in one step")
 

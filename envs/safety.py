@@ -7,7 +7,7 @@ entities (robot/robot, robot/obstacle, robot/wall) ever come closer than the col
 1. Motion between steps is a straight segment per robot (``x(t+1) = x(t) + v dt``, see
    ``envs/dynamics/base.py``), so every pairwise distance over a step has an exact closed form
    (``envs/collision.py``).
-2. The projection (``planners/velocity_obstacle.py``) moves each commanded velocity out of the
+2. The projection (``envs/velocity_obstacle/``) moves each commanded velocity out of the
    velocity obstacles of the entities it senses. It assumes neighbours keep their current velocity,
    which simultaneous decisions break, and the sigmoid projection is smooth, not exact; so it only
    makes the next step unlikely to need the fallback.
@@ -32,7 +32,7 @@ from numba import njit
 
 from envs.collision import Contacts, empty_contacts, env_contacts, swept_contacts
 from envs.config import WorldConfig
-from planners.velocity_obstacle import project_world
+from envs.velocity_obstacle import project_world
 
 
 @dataclass(frozen=True)

@@ -163,14 +163,14 @@ PLANNER_SIZES = (3, 5, 10)
 
 def orca(seconds: float) -> dict[str, dict[str, float]]:
     """ORCA microseconds per robot-step at N = 3, 5, 10 for B = 1 and B = 1024 (obstacle-free scenes)."""
-    from planners.bench_planners import orca_us_per_robot_step
+    from evaluate.bench_planners import orca_us_per_robot_step
 
     return {f"N{n}": {f"B{b}": orca_us_per_robot_step(n, b, seconds) for b in (1, BATCH)} for n in PLANNER_SIZES}
 
 
 def gap(seconds: float) -> dict[str, dict[str, float]]:
     """Median GAP planning milliseconds at N = 3, 5, 10 (3 obstacles) for each path back-end."""
-    from planners.bench_planners import gap_planning_ms
+    from evaluate.bench_planners import gap_planning_ms
 
     repeats = max(5, int(10 * seconds))
     return {backend: {f"N{n}": gap_planning_ms(n, backend, repeats) for n in PLANNER_SIZES}
@@ -202,7 +202,7 @@ def maddpg_training(seconds: float) -> dict[str, dict[str, float]]:
 
 def rvo2_peer(seconds: float) -> dict[str, float]:
     """RVO2 (pyrvo) microseconds per agent-step on the same scenes as ``orca``."""
-    from planners.bench_planners import rvo2_us_per_agent_step
+    from evaluate.bench_planners import rvo2_us_per_agent_step
 
     return {f"N{n}": rvo2_us_per_agent_step(n, seconds) for n in PLANNER_SIZES}
 

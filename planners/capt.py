@@ -19,11 +19,11 @@ import numpy as np
 from scipy.spatial.distance import pdist
 
 from envs.config import WorldConfig
+from envs.policy import Policy, register_policy
 from planners.assignment import min_sum_squared, positions_xy
 from planners.lattice import Workspace
 from planners.tracking import TrackerConfig, TrajectoryTracker
 from planners.trajectory import PiecewiseLinearTrajectory
-from toolkit.policy import Policy, register_policy
 
 if TYPE_CHECKING:
     from envs.world import World

@@ -35,9 +35,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from envs.policy import Policy, register_policy
 from planners.gap import GapConfig, plan_gap
 from planners.tracking import TrackerConfig, TrajectoryTracker
-from toolkit.policy import Policy, register_policy
 
 if TYPE_CHECKING:
     from envs.world import World

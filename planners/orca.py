@@ -10,7 +10,7 @@ same line as a point and a direction, permitted side on the left):
 
 - *agents*: the other robots whose centre is closer than ``neighbor_dist`` (strictly), at most
   ``max_neighbors``, nearest first. With ``u, n = boundary_escape(p_j - p_i, v_i - v_j, 2 radius,
-  time_horizon, overlap_time=dt)`` (``planners/velocity_obstacle.py``, the one home of the VO
+  time_horizon, overlap_time=dt)`` (``envs/velocity_obstacle/``, the one home of the VO
   geometry) the half-plane is ``(v - (v_i + u / 2)) . n >= 0``: reciprocal, each robot takes half.
   Overlapping pairs use RVO2's cut-off disk at the time step (they separate within one step).
 - *disk obstacles* (static): full responsibility, ``(v - (v_i + u)) . n >= 0`` with the VO of the
@@ -65,7 +65,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from planners.velocity_obstacle import boundary_escape
+from envs.velocity_obstacle import boundary_escape
 
 if TYPE_CHECKING:
     from envs.config import WorldConfig

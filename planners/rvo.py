@@ -44,10 +44,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from envs.noise import derive_keys, standard_normal
+from envs.policy import Policy, register_policy
 from planners.assignment import get_assignment
 from planners.orca import OrcaConfig, orca_lines, repair_reciprocity, solve, solve_on_segment
 from planners.tracking import ARRIVE_DISTANCE, holonomic_actions, unicycle_actions, unicycle_turn
-from toolkit.policy import Policy, register_policy
 
 if TYPE_CHECKING:
     from envs.world import World

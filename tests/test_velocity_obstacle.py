@@ -1,4 +1,4 @@
-"""Tests of planners/velocity_obstacle.py: hand-computed cases, brute-force properties, the builder.
+"""Tests of envs/velocity_obstacle/: hand-computed cases, brute-force properties, the builder.
 
 The brute-force references below are written from the definition
 ``VO = { v : exists t in (0, tau] with |p - (v - a) t| < r }`` (closest approach over the horizon),
@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from planners.velocity_obstacle import (
+from envs.velocity_obstacle import (
     ProjectionResult,
     VelocityObstacleConfig,
     VelocityObstacles,

@@ -1,5 +1,5 @@
 """``python -m evaluate.figures.velocity_obstacle --out DIR``: the velocity-obstacle figures, drawn from
-the real geometry code (``planners/velocity_obstacle.py``), not from a re-derivation.
+the real geometry code (``envs/velocity_obstacle/``), not from a re-derivation.
 
 - ``velocity_obstacle.png``: a robot with a moving neighbour and a static obstacle; the unsafe set in
   velocity space (every grid velocity classified by ``inside``), a commanded velocity and its min and
@@ -21,7 +21,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from envs.config import WorldConfig  # noqa: E402
-from planners.velocity_obstacle import (VelocityObstacles, inside, min_projection,  # noqa: E402
+from envs.velocity_obstacle import (VelocityObstacles, inside, min_projection,  # noqa: E402
                                         sigmoid_projection)
 
 

@@ -119,7 +119,7 @@ def gap_planning_ms(n: int, backend: str, repeats: int) -> float:
     return 1e3 * float(np.median(times))
 
 
-if __name__ == "__main__":  # python -m planners.bench_planners
+if __name__ == "__main__":  # python -m evaluate.bench_planners
     for robots in (3, 5, 10):
         print(f"N={robots}: ORCA B=1 {orca_us_per_robot_step(robots, 1, 1.0):.2f} us, "
               f"B=1024 {orca_us_per_robot_step(robots, 1024, 1.0):.3f} us, "
