@@ -9,7 +9,9 @@ coincides with training episodes.
 Outcome of an episode (``EvaluationResult``): *success* when every goal is covered (``phi^T phi = I``)
 within ``episode_length`` steps with no collision before that; *time to goal* ``= steps * dt`` at the first
 success (NaN otherwise); *collisions* the number of new contacts (pairs) before the episode ended.
-The world is built with ``safety = policy.safety`` unless ``safety`` is given.
+The world is built with ``safety = policy.safety`` unless ``safety`` is given. Explicit ``scenarios``
+(hand-written ones, ``envs/scenario.py``) replace the sampled ones: episode ``i`` then runs ``scenarios[i]``
+(noise and policy seeds still from ``(s, i)``).
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ class EvaluationResult:
     returns: np.ndarray  # float, undiscounted team return
     covered: np.ndarray  # bool, all goals covered at some step (ignoring collisions)
     projections: np.ndarray  # int, robot-steps whose velocity the safety projection changed
+    brakes: np.ndarray  # int, robot-steps the braking fallback stopped
     path_length: np.ndarray  # float m, distance travelled by all robots together
     planning_time_s: np.ndarray  # float s, one-off planning time of the method
     failures: list[str | None]  # planning failure reason per episode (None = none)
@@ -77,13 +80,17 @@ def evaluation_scenarios(config: WorldConfig, seeds: np.ndarray) -> Scenario:
 
 
 def evaluate(policy: Policy, config: WorldConfig, episodes: int = 500, seed: int = EVAL_SEED,
-             num_envs: int | None = None, safety: str | None = None, first_episode: int = 0) -> EvaluationResult:
+             num_envs: int | None = None, safety: str | None = None, first_episode: int = 0,
+             scenarios: Scenario | None = None) -> EvaluationResult:
     """Run episodes ``first_episode .. first_episode + episodes - 1`` of the evaluation ``seed``
-    (episode ``i`` uses scenario seed ``seed + i``), at most ``num_envs`` (default 250) at once."""
+    (episode ``i`` uses scenario seed ``seed + i``, or ``scenarios[i - first_episode]`` when given: one
+    scenario per episode), at most ``num_envs`` (default 250) at once."""
     if episodes < 1:
         raise ValueError(f"episodes: must be >= 1, got {episodes}")
     if first_episode < 0:
         raise ValueError(f"first_episode: must be >= 0, got {first_episode}")
+    if scenarios is not None and len(scenarios) != episodes:
+        raise ValueError(f"scenarios: got {len(scenarios)} for {episodes} episodes (one per episode)")
     config = config.replace(safety=safety or policy.safety)
     batch = min(episodes, num_envs or 250)
     all_seeds = seed + first_episode + np.arange(episodes, dtype=np.int64)
@@ -95,7 +102,8 @@ def evaluate(policy: Policy, config: WorldConfig, episodes: int = 500, seed: int
         ids = np.arange(first, min(first + batch, episodes))
         if world is None or world.num_envs != ids.size:
             world = World(config, num_envs=ids.size)
-        parts.append(_run_batch(policy, world, all_seeds[ids], keys[ids]))
+        batch_scenarios = evaluation_scenarios(config, all_seeds[ids]) if scenarios is None else scenarios[ids]
+        parts.append(_run_batch(policy, world, all_seeds[ids], keys[ids], batch_scenarios))
     merged: dict[str, Any] = {name: np.concatenate([p[name] for p in parts]) for name in parts[0]
                               if name not in ("failures", "step_time_s")}
     return EvaluationResult(seeds=all_seeds, failures=[f for p in parts for f in p["failures"]],
@@ -106,17 +114,18 @@ def evaluate(policy: Policy, config: WorldConfig, episodes: int = 500, seed: int
 def merge_results(results: list[EvaluationResult]) -> EvaluationResult:
     """Concatenate shards of one evaluation (in episode order), e.g. from several worker processes."""
     arrays = ("seeds", "success", "time_to_goal", "collisions", "steps", "returns", "covered", "projections",
-              "path_length", "planning_time_s")
+              "brakes", "path_length", "planning_time_s")
     return EvaluationResult(**{name: np.concatenate([getattr(r, name) for r in results]) for name in arrays},
                             failures=[f for r in results for f in r.failures],
                             step_time_s=sum(r.step_time_s for r in results),
                             wall_time_s=max(r.wall_time_s for r in results), info=dict(results[0].info))
 
 
-def _run_batch(policy: Policy, world: World, seeds: np.ndarray, keys: np.ndarray) -> dict[str, Any]:
+def _run_batch(policy: Policy, world: World, seeds: np.ndarray, keys: np.ndarray,
+               scenarios: Scenario) -> dict[str, Any]:
     c = world.config
     b = world.num_envs
-    world.reset(scenarios=evaluation_scenarios(c, seeds), noise_keys=keys)
+    world.reset(scenarios=scenarios, noise_keys=keys)
     policy.reset(world, seeds)
     active = np.ones(b, dtype=bool)
     success = np.zeros(b, dtype=bool)
@@ -126,6 +135,7 @@ def _run_batch(policy: Policy, world: World, seeds: np.ndarray, keys: np.ndarray
     returns = np.zeros(b)
     time_to_goal = np.full(b, np.nan)
     projections = np.zeros(b, dtype=np.int64)
+    brakes = np.zeros(b, dtype=np.int64)
     path_length = np.zeros(b)
     step_time_s = 0.0
     for t in range(1, c.episode_length + 1):
@@ -135,6 +145,7 @@ def _run_batch(policy: Policy, world: World, seeds: np.ndarray, keys: np.ndarray
         step_time_s += time.perf_counter() - tic
         result = world.step(actions)
         projections[active] += result.projected[active].sum(axis=1)
+        brakes[active] += result.braked[active].sum(axis=1)
         path_length[active] += np.linalg.norm(world.positions - before, axis=-1).sum(axis=1)[active]
         collisions[active] += result.collisions[active]
         returns[active] += result.rewards[active]
@@ -148,6 +159,7 @@ def _run_batch(policy: Policy, world: World, seeds: np.ndarray, keys: np.ndarray
         if not active.any():
             break
     return {"success": success, "time_to_goal": time_to_goal, "collisions": collisions, "steps": steps,
-            "returns": returns, "covered": covered, "projections": projections, "path_length": path_length,
+            "returns": returns, "covered": covered, "projections": projections, "brakes": brakes,
+            "path_length": path_length,
             "planning_time_s": np.asarray(policy.planning_time_s, dtype=float).reshape(b),
             "failures": list(policy.failures()), "step_time_s": step_time_s}
