@@ -41,9 +41,10 @@ import numpy as np
 from envs.config import WorldConfig
 from envs.dynamics import DYNAMICS
 from toolkit.evaluation import EVAL_SEED, EvaluationResult, evaluate, merge_results
+from toolkit.methods import default_compare_methods
 from toolkit.policy import available_policies, make_policy, policy_class
 
-DEFAULT_METHODS = ("marl", "marl-rvo", "cppo", "rvo", "gap", "capt")
+DEFAULT_METHODS = default_compare_methods()  # the table of methods (toolkit/methods.py)
 
 
 def per_episode(result: EvaluationResult, dt: float) -> dict[str, list[Any]]:

@@ -59,9 +59,10 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any, Iterable
 
-METHODS = ("marl", "marl-rvo", "cppo", "rvo", "gap", "capt")  # evaluate.compare.DEFAULT_METHODS, its order
-LEARNED = ("marl", "marl-rvo", "cppo")
-DISPLAY = {"marl": "MARL", "marl-rvo": "MARL+RVO", "cppo": "C-PPO", "rvo": "RVO", "gap": "GAP", "capt": "CAPT"}
+from toolkit.methods import ConfigKey, default_compare_methods, label, learned_methods
+from toolkit.methods import ordered as ordered_methods
+
+LEARNED = learned_methods()  # the table of methods (toolkit/methods.py)
 FIGURE_MODULES = ("velocity_obstacle", "training_curves", "trajectories", "time_to_goal", "training_time")
 FIGURE_CAPTIONS = {
     "velocity_obstacle.png": "Union of truncated velocity obstacles, a commanded velocity and its min and sigmoid "
@@ -85,21 +86,6 @@ PAPER_RUNS = 500
 CITE_TABLE = "Sec. IV-B, Table I (table:cap1)"
 CITE_TIME = "Sec. IV-B and Fig. fig:timeplots"
 CITE_SETUP = "Sec. IV-A (Experimental Setup Details)"
-
-
-@dataclass(frozen=True, order=True)
-class ConfigKey:
-    robots: int
-    obstacles: int
-    dynamics: str
-
-    @property
-    def name(self) -> str:
-        return f"N{self.robots}_K{self.obstacles}_{self.dynamics}"
-
-    @property
-    def label(self) -> str:
-        return f"{self.robots} robots, {self.obstacles} obstacles, {self.dynamics}"
 
 
 # --run: N = 3, 4, 5 with K = 3; N = 3 with K = 2, 4; N = 3, K = 3 unicycle (all methods each).
@@ -205,12 +191,32 @@ def load_report(path: Path) -> tuple[ConfigKey, dict[str, Any]]:
             _need(name in record, path, f"'methods.{method}' has no '{name}'")
         _need(isinstance(record["time_to_goal"], dict) and all(k in record["time_to_goal"] for k in TIME_KEYS),
               path, f"'methods.{method}.time_to_goal' lacks one of {list(TIME_KEYS)}")
-    key = ConfigKey(world["robots"], world["obstacles"], world["dynamics"])
-    match = re.search(r"N(\d+)_K(\d+)(?:_([A-Za-z0-9-]+))?\.json$", path.name)
-    if match and (int(match[1]), int(match[2])) != (key.robots, key.obstacles) or \
-            match and match[3] is not None and match[3] != key.dynamics:
-        raise ResultsError(f"{path}: its name says {match[0][:-5]} but it holds {key.name}")
+    key = ConfigKey.of(world)
+    named = _named_key(path.stem)
+    if named is not None and (named.robots, named.obstacles) != (key.robots, key.obstacles) or \
+            named is not None and named.dynamics is not None and named.dynamics != key.dynamics:
+        raise ResultsError(f"{path}: its name says {named.text} but it holds {key.name}")
     return key, data
+
+
+@dataclass(frozen=True)
+class _NamedKey:
+    robots: int
+    obstacles: int
+    dynamics: str | None  # None: an older name without the dynamics (``rvo_gap_N3_K3``)
+    text: str
+
+
+def _named_key(stem: str) -> _NamedKey | None:
+    """The configuration a file name ends with: ``..N3_K3_holonomic`` (``ConfigKey.parse``) or ``..N3_K3``."""
+    match = re.search(r"N\d+_K\d+(_.+)?$", stem)
+    if match is None:
+        return None
+    if match[1] is None:
+        robots, obstacles = (int(part[1:]) for part in match[0].split("_"))
+        return _NamedKey(robots, obstacles, None, match[0])
+    key = ConfigKey.parse(match[0])
+    return _NamedKey(key.robots, key.obstacles, key.dynamics, match[0])
 
 
 def load_results(results_dir: Path, checkpoints_dir: Path) -> Results:
@@ -283,7 +289,8 @@ def stale_reason(entry: ConfigResults | None, key: ConfigKey, checkpoints_dir: P
     path, data = next((p, d) for p, d in entry.files if p == entry.compare_file)
     if data["config"]["episodes"] != episodes:
         return f"{data['config']['episodes']} episodes, not {episodes}"
-    absent = [m for m in METHODS if m not in data["methods"] and m not in data.get("skipped", {})]
+    absent = [m for m in default_compare_methods(checkpoints_dir) if m not in data["methods"]
+              and m not in data.get("skipped", {})]
     if absent:
         return f"methods not run: {', '.join(absent)}"
     current = checkpoint_hashes(checkpoints_dir, key)
@@ -322,7 +329,7 @@ def report_command(path: Path, data: dict[str, Any]) -> str:
     c = data["config"]
     w = c["world"]
     methods = c.get("methods") or list(data["methods"])
-    return compare_command(ConfigKey(w["robots"], w["obstacles"], w["dynamics"]), path, c["episodes"],
+    return compare_command(ConfigKey.of(w), path, c["episodes"],
                            c.get("workers", WORKERS), methods, c["seed"])
 
 
@@ -359,12 +366,11 @@ def table(header: list[str], rows: list[list[str]]) -> list[str]:
 
 
 def ordered(methods: Iterable[str]) -> list[str]:
-    names = set(methods)
-    return [m for m in METHODS if m in names] + sorted(names - set(METHODS))
+    return ordered_methods(methods)
 
 
 def name(method: str) -> str:
-    return DISPLAY.get(method, method)
+    return label(method)
 
 
 def ordered_configs(results: Results) -> list[ConfigKey]:
@@ -500,11 +506,14 @@ def claims(results: Results) -> list[Claim]:
     # 9. Training time against the number of robots (converged MARL+RVO checkpoints).
     groups: dict[tuple[int, str], list[tuple[int, float]]] = {}
     for record in results.checkpoints:
-        match = re.fullmatch(r"N(\d+)_K(\d+)_(.+)", record["config"])
-        if record["method"] != "marl-rvo" or not match or record.get("wall_time_s") is None or \
+        try:
+            key = ConfigKey.parse(record["config"])
+        except ValueError:
+            continue
+        if record["method"] != "marl-rvo" or record.get("wall_time_s") is None or \
                 (record.get("test_success_rate") or 0.0) < TARGET_SUCCESS:
             continue
-        groups.setdefault((int(match[2]), match[3]), []).append((int(match[1]), float(record["wall_time_s"])))
+        groups.setdefault((key.obstacles, key.dynamics), []).append((key.robots, float(record["wall_time_s"])))
     outcomes, evidence = [], []
     for (obstacles, dynamics), points in sorted(groups.items()):
         points.sort()
@@ -623,7 +632,7 @@ def section_main_tables(results: Results) -> list[str]:
                          f"{fmt(t['p25'])}–{fmt(t['p75'])}", fmt(float(r["projections_per_episode"]), 1),
                          fmt(float(r["step_ms"]), 4), f"`{m.path.name}`"])
         lines += table(header, rows) if rows else ["No method measured."]
-        not_run = [m for m in METHODS if m not in entry.methods]
+        not_run = [m for m in default_compare_methods(results.checkpoints_dir) if m not in entry.methods]
         if not_run:
             lines += ["", "Not measured: " + ", ".join(
                 f"{name(m)} ({'skipped' if m in entry.skipped else 'not run'})" for m in not_run) + "."]
@@ -924,7 +933,7 @@ def run_comparisons(results: Results, configs: list[ConfigKey], episodes: int, w
             print(f"{key.name}: current ({show(path)})")
             continue
         print(f"{key.name}: running ({reason or 'forced'})", flush=True)
-        methods = list(compare_module.DEFAULT_METHODS)
+        methods = list(default_compare_methods())  # compare loads the repository's own checkpoints
         report = compare_module.compare(methods, WorldConfig(robots=key.robots, obstacles=key.obstacles,
                                                              dynamics=key.dynamics),
                                         episodes, EVAL_SEED, workers, progress=progress)

@@ -74,7 +74,9 @@ def test_baseline_is_collision_free_and_unchanged(method: str, robots: int, obst
 if __name__ == "__main__":  # print the learned pins for the checkpoints shipped now
     from pathlib import Path
 
+    from toolkit.methods import ConfigKey
+
     for folder in sorted(Path(__file__).resolve().parents[1].glob("checkpoints/*/N*_K*_*")):
-        n, k, dyn = folder.name.split("_")
-        key = (folder.parent.name, int(n[1:]), int(k[1:]), dyn)
+        config = ConfigKey.parse(folder.name)
+        key = (folder.parent.name, config.robots, config.obstacles, config.dynamics)
         print(f"    {key!r}: {learned_outcome(*key)!r},")

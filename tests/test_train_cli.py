@@ -187,10 +187,11 @@ def test_checkpoint_round_trip_and_clear_errors(tmp_path: Path) -> None:
 
     # a tensor of the wrong shape (e.g. another hidden size) is reported by name
     model = dict(checkpoint.model)
-    model["actors.nets.0.0.weight"] = torch.zeros(3, 3)
+    weight = next(k for k in model if k.startswith("actors.") and k.endswith("weight"))
+    model[weight] = torch.zeros(3, 3)
     bad = tmp_path / "bad"
     save_checkpoint(bad, model, {k: v for k, v in checkpoint.meta.items() if k not in ("files", "versions", "format")})
-    with pytest.raises(CheckpointError, match=r"actors.nets.0.0.weight|nets.0.0.weight.*shape"):
+    with pytest.raises(CheckpointError, match=rf"{weight.removeprefix('actors.')} has shape \(3, 3\)"):
         make_policy("marl-rvo", checkpoint=bad)
 
 

@@ -85,7 +85,7 @@ def build_policy(obs_size: int, action_size: int, config: CPPOConfig | Mapping[s
 
 
 class CPPOTrainer:
-    """SB3 PPO on ``BatchedVecEnv`` with the trainer interface ``toolkit/train.py`` drives.
+    """SB3 PPO on ``BatchedVecEnv``, a ``toolkit.train.Trainer``.
 
     ``learn(total_timesteps, hook)`` calls ``hook(self)`` after every vectorized step (``steps`` =
     ``model.num_timesteps``); finished training episodes are appended to ``finished``.
@@ -103,11 +103,19 @@ class CPPOTrainer:
                          device="cpu", verbose=0, **config.ppo_kwargs())
         self.robots, self.obs_dim, self.action_dim = world_config.robots, self.env.world.obs_dim, self.env.world.action_dim
         self.finished: list[dict[str, float]] = []
-        self.last_metrics: dict[str, float] = {}
 
     @property
     def steps(self) -> int:
         return int(self.model.num_timesteps)
+
+    @property
+    def updates(self) -> int:
+        """Gradient steps so far (SB3's count: epochs x minibatches per rollout)."""
+        return int(self.model._n_updates)
+
+    def scalars(self) -> dict[str, float]:
+        """Nothing beyond SB3's own ``train/*`` and ``rollout/*`` logs (``set_logger``)."""
+        return {}
 
     def set_logger(self, folder: str) -> None:
         """Send SB3's own training metrics (``train/*``, ``rollout/*``) to TensorBoard in ``folder``."""

@@ -9,8 +9,9 @@ Checkpoint location: the ``checkpoint`` argument (a checkpoint directory or a tr
 under the repository root, resolved at ``reset`` from the world's config. A missing default checkpoint
 raises ``FileNotFoundError`` naming the path and the command that trains it.
 
-Inference safety (``Policy.safety``): ``"min"`` for MARL+RVO and C-PPO (paper: the min projection replaces
-the training-time sigmoid projection), ``"none"`` for MARL.
+Inference safety (``Policy.safety``, the ``eval_safety`` of the table of methods, ``toolkit/methods.py``):
+``"min"`` for MARL+RVO and C-PPO (paper: the min projection replaces the training-time sigmoid projection),
+``"none"`` for MARL.
 """
 
 from __future__ import annotations
@@ -22,19 +23,18 @@ import numpy as np
 import torch
 
 from toolkit.checkpoint import Checkpoint, CheckpointError, load_checkpoint, load_state_dict_checked, prefixed
+from toolkit.methods import CHECKPOINT_ROOT, METHODS, ConfigKey
 from toolkit.policy import Policy, register_policy
-
-CHECKPOINT_ROOT = Path(__file__).resolve().parents[1] / "checkpoints"
 
 
 def default_checkpoint(method: str, robots: int, obstacles: int, dynamics: str) -> Path:
     """``checkpoints/<method>/N<robots>_K<obstacles>_<dynamics>/`` under the repository root."""
-    return CHECKPOINT_ROOT / method / f"N{robots}_K{obstacles}_{dynamics}"
+    return CHECKPOINT_ROOT / method / ConfigKey(robots, obstacles, dynamics).name
 
 
 def train_command(method: str, robots: int, obstacles: int, dynamics: str) -> str:
     """The commands that train a checkpoint and ship it where ``default_checkpoint`` looks."""
-    run = f"runs/{method}_N{robots}_K{obstacles}_{dynamics}"
+    run = f"runs/{method}_{ConfigKey(robots, obstacles, dynamics).name}"
     return (f"python -m toolkit.train {method} --robots {robots} --obstacles {obstacles} --dynamics {dynamics} "
             f"--out {run} && python -m toolkit.ship {run}")
 
@@ -137,7 +137,7 @@ class MARLPolicy(MADDPGPolicy):
     """Vanilla MADDPG (the paper's MARL): no safety layer in training or at inference."""
 
     name = "marl"
-    safety = "none"
+    safety = METHODS[name].eval_safety
 
 
 @register_policy
@@ -145,7 +145,7 @@ class MARLRVOPolicy(MADDPGPolicy):
     """MARL+RVO (paper Algorithm 1): trained with the sigmoid VO projection, run with the min projection."""
 
     name = "marl-rvo"
-    safety = "min"
+    safety = METHODS[name].eval_safety
 
 
 @register_policy
@@ -153,7 +153,7 @@ class CPPOPolicy(LearnedPolicy):
     """Centralized PPO: one SB3 ``ActorCriticPolicy`` on the joint observation, mean action."""
 
     name = "cppo"
-    safety = "min"
+    safety = METHODS[name].eval_safety
     algorithm = "ppo"
 
     def _build(self, checkpoint: Checkpoint) -> Callable[[np.ndarray], np.ndarray]:

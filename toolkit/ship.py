@@ -18,9 +18,9 @@ from typing import Any
 import yaml
 
 from toolkit.learned import default_checkpoint
+from toolkit.methods import label as method_label
 
 SHIPPED_FILES = ("model.pt", "meta.json")
-NAMES = {"marl": "MARL", "marl-rvo": "MARL+RVO", "cppo": "C-PPO"}
 
 
 def _require(path: Path) -> Path:
@@ -45,7 +45,7 @@ def training_record(config: dict[str, Any], command: str, results: dict[str, Any
     """The ``TRAINING.md`` text of a shipped checkpoint (markdown)."""
     world = config["world"]
     evaluation = meta.get("evaluation", {})
-    lines = [f"# {NAMES.get(config['method'], config['method'])}, N={world['robots']} robots, K={world['obstacles']} "
+    lines = [f"# {method_label(config['method'])}, N={world['robots']} robots, K={world['obstacles']} "
              f"obstacles, {world['dynamics']}: how this checkpoint was trained", "",
              f"- Command: `{command.strip()}`",
              f"- Seed {config['algo'].get('seed', 'n/a')}. Training wall time {results['wall_time_s']:.0f} s "

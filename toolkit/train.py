@@ -1,6 +1,6 @@
-"""Train MARL, MARL+RVO or C-PPO.
+"""Train a learned method of the table of methods (``toolkit/methods.py``): MARL, MARL+RVO, C-PPO, ...
 
-    python -m toolkit.train {marl,marl-rvo,cppo} [--robots N] [--obstacles K] [--dynamics {holonomic,unicycle}]
+    python -m toolkit.train METHOD [--robots N] [--obstacles K] [--dynamics DYNAMICS]
         [--seed S] [--timesteps T] [--out DIR] [--config YAML] [--set key=value ...] [--resume]
         [--eval-every STEPS] [--eval-episodes E] [--num-envs B] [--time-limit MINUTES] [--no-progress]
 
@@ -21,6 +21,10 @@ Evaluation (``toolkit/evaluation.py``) runs with the method's inference safety (
 - a final *test* of ``latest/`` and ``best/`` on ``test_episodes`` episodes of ``test_seed + i`` (default
   500 episodes of 10000 + i). Training scenarios come from the run seed's own generator, so neither stream
   is trained on.
+
+Learners: ``TRAINERS`` maps the method's ``algorithm`` (its row of the table of methods) to its config
+dataclass and its trainer class, which follows the ``Trainer`` protocol below. Adding a learner is its
+module, its YAML and one line of ``TRAINERS``.
 
 Ctrl-C (SIGINT) or SIGTERM: the latest checkpoint is saved and the command exits with status 130.
 ``--resume`` continues from ``DIR/latest`` with the saved configuration (``--set``, ``--timesteps`` and the
@@ -43,18 +47,22 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable, Mapping, Protocol
 
 import numpy as np
+import torch
 import yaml
 
 from envs.config import WorldConfig
+from envs.dynamics import DYNAMICS
 from toolkit.checkpoint import (CheckpointError, atomic_write_text, json_safe, load_checkpoint, read_meta,
                                 save_checkpoint, versions)
+from toolkit.cppo import CPPOConfig, CPPOTrainer
+from toolkit.dataclass_io import DictConfig
 from toolkit.evaluation import EvaluationResult, evaluate
+from toolkit.maddpg import MADDPGConfig, MADDPGTrainer
+from toolkit.methods import CONFIG_DIR, ConfigKey, method as method_row, trainable_methods
 
-METHODS: tuple[str, ...] = ("marl", "marl-rvo", "cppo")
-CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 RUN_KEYS: tuple[str, ...] = ("method", "algorithm", "train_safety", "eval_safety", "timesteps", "eval_every",
                              "eval_episodes", "eval_seed", "test_episodes", "test_seed", "checkpoint_every",
                              "log_every", "world", "algo")
@@ -62,11 +70,83 @@ CSV_FIELDS: tuple[str, ...] = ("step", "wall_time_s", "split", "checkpoint", "ep
                                "mean_time_to_goal", "collisions", "collision_episodes", "coverage_rate",
                                "mean_return", "eval_time_s")
 INTERRUPTED = 130
+EPISODE_KEYS: tuple[str, ...] = ("return", "length", "success", "collisions")
+
+
+# --- learners --------------------------------------------------------------------------------------
+class Trainer(Protocol):
+    """What ``Run`` drives: one learner on one batched training world (``trainer_class(config, world)``).
+
+    ``steps`` counts environment transitions (``B`` per batched world step); ``learn`` runs until
+    ``steps >= total_timesteps`` (stopping at the first batched step that reaches it) and calls
+    ``hook(trainer)`` after every batched step. ``finished`` collects the training episodes that ended
+    since ``Run`` last cleared it, each ``{"return", "length", "success", "collisions"}`` (``EPISODE_KEYS``:
+    undiscounted world return, steps, 1.0 when every goal was covered with no collision in the episode,
+    new contacts), the same meanings for every learner. ``obs_dim`` and ``action_dim`` are per robot.
+    """
+
+    config: DictConfig  # the algorithm's config dataclass (``to_dict()``, ``seed``)
+    steps: int
+    obs_dim: int
+    action_dim: int
+    updates: int | None  # gradient update rounds so far (None where the learner does not count them)
+    finished: list[dict[str, float]]
+
+    def scalars(self) -> dict[str, float]:
+        """TensorBoard scalars of the learner at this step (tag -> value): latest losses, schedules."""
+
+    def set_logger(self, folder: str) -> None:
+        """Send the learner's own logs (if it has any beyond ``scalars``) to TensorBoard in ``folder``."""
+
+    def learn(self, total_timesteps: int, hook: Callable[[Any], None] | None = None) -> None: ...
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Deterministic team actions ``(B, N, action_dim)`` for observations ``(B, N, obs_dim)``."""
+
+    def model_state(self) -> dict[str, torch.Tensor]: ...
+
+    def training_state(self) -> dict[str, Any]: ...
+
+    def replay_state(self) -> dict[str, torch.Tensor] | None: ...
+
+    def load(self, model: Mapping[str, torch.Tensor], training: Mapping[str, Any] | None,
+             replay: Mapping[str, torch.Tensor] | None = None) -> None: ...
+
+
+class MADDPGRunner(MADDPGTrainer):
+    """``MADDPGTrainer`` with the members of ``Trainer`` it does not define itself (sizes, update count,
+    scalars, logger); delete once ``toolkit/maddpg.py`` provides them."""
+
+    @property
+    def obs_dim(self) -> int:
+        return self.world.obs_dim
+
+    @property
+    def action_dim(self) -> int:
+        return self.world.action_dim
+
+    @property
+    def updates(self) -> int:
+        return int(self.agent.updates)
+
+    def scalars(self) -> dict[str, float]:
+        return {**self.last_metrics, "train/noise_std": self.noise_std()}
+
+    def set_logger(self, folder: str) -> None:
+        """MADDPG logs through ``scalars`` only."""
+
+
+TRAINERS: dict[str, tuple[type[DictConfig], type[Trainer]]] = {
+    "maddpg": (MADDPGConfig, MADDPGRunner),
+    "ppo": (CPPOConfig, CPPOTrainer),
+}
+"""Learner registry: algorithm name (the table of methods' ``algorithm``) -> (config dataclass, trainer class)."""
 
 
 # --- configuration ---------------------------------------------------------------------------------
 def load_config(method: str, path: str | Path | None = None) -> dict[str, Any]:
-    """The YAML defaults of ``method`` (or the file ``path``), validated."""
+    """The YAML defaults of ``method`` (or the file ``path``), validated; ``algorithm``, ``train_safety`` and
+    ``eval_safety`` default to the method's row of the table of methods."""
     path = Path(path) if path else CONFIG_DIR / f"{method}.yaml"
     try:
         data = yaml.safe_load(Path(path).read_text())
@@ -88,6 +168,12 @@ def load_config(method: str, path: str | Path | None = None) -> dict[str, Any]:
         raise SystemExit(f"config {path}: unknown key(s) {unknown}; valid: {list(RUN_KEYS)}")
     if data.get("method", method) != method:
         raise SystemExit(f"config {path}: is for method {data['method']!r}, not {method!r}")
+    row = method_row(method)
+    if data.setdefault("algorithm", row.algorithm) != row.algorithm:
+        raise SystemExit(f"config {path}: algorithm {data['algorithm']!r}, but {method} is trained by "
+                         f"{row.algorithm!r} (toolkit/methods.py)")
+    data.setdefault("train_safety", row.train_safety)
+    data.setdefault("eval_safety", row.eval_safety)
     data.setdefault("world", {})
     data.setdefault("algo", {})
     return data
@@ -124,11 +210,7 @@ def apply_override(config: dict[str, Any], assignment: str) -> None:
     value = _numbers(yaml.safe_load(text)) if text.strip() else None
     path = key.split(".")
     if len(path) == 1 and path[0] not in RUN_KEYS:
-        from toolkit.cppo import CPPOConfig
-        from toolkit.maddpg import MADDPGConfig
-
-        algo_fields = MADDPGConfig.__dataclass_fields__ if config.get("algorithm") == "maddpg" else CPPOConfig.__dataclass_fields__
-        if path[0] in algo_fields:
+        if path[0] in algo_class(config).__dataclass_fields__:
             path = ["algo", path[0]]
         elif path[0] in WorldConfig.__dataclass_fields__:
             path = ["world", path[0]]
@@ -153,29 +235,31 @@ def world_configs(config: dict[str, Any]) -> tuple[WorldConfig, WorldConfig]:
         raise SystemExit(f"world config: {error}") from None
 
 
-def build_trainer(config: dict[str, Any], world: WorldConfig):
-    """The method's trainer (``MADDPGTrainer`` or ``CPPOTrainer``) for the training world."""
+def algo_class(config: dict[str, Any]) -> type[DictConfig]:
+    """The config dataclass of the run's ``algorithm`` (``TRAINERS``)."""
     try:
-        if config["algorithm"] == "maddpg":
-            from toolkit.maddpg import MADDPGConfig, MADDPGTrainer
+        return TRAINERS[config["algorithm"]][0]
+    except KeyError:
+        raise SystemExit(f"algorithm: unknown {config.get('algorithm')!r}; valid: {sorted(TRAINERS)}") from None
 
-            return MADDPGTrainer(MADDPGConfig.from_dict(config["algo"]), world)
-        if config["algorithm"] == "ppo":
-            from toolkit.cppo import CPPOConfig, CPPOTrainer
 
-            return CPPOTrainer(CPPOConfig.from_dict(config["algo"]), world)
+def build_trainer(config: dict[str, Any], world: WorldConfig) -> Trainer:
+    """The run's trainer (``TRAINERS[config["algorithm"]]``) for the training world."""
+    config_class = algo_class(config)
+    trainer_class = TRAINERS[config["algorithm"]][1]
+    try:
+        return trainer_class(config_class.from_dict(config["algo"]), world)
     except (TypeError, ValueError) as error:
         raise SystemExit(f"algo config: {error}") from None
-    raise SystemExit(f"algorithm: unknown {config['algorithm']!r}; valid: maddpg, ppo")
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="python -m toolkit.train", description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("method", choices=METHODS)
+    parser.add_argument("method", choices=trainable_methods())
     parser.add_argument("--robots", type=int, help="N (default: YAML world.robots)")
     parser.add_argument("--obstacles", type=int, help="K (default: YAML world.obstacles)")
-    parser.add_argument("--dynamics", choices=("holonomic", "unicycle"))
+    parser.add_argument("--dynamics", choices=sorted(DYNAMICS))
     parser.add_argument("--seed", type=int, help="run seed (default 0)")
     parser.add_argument("--timesteps", type=int, help="total environment transitions (default: YAML)")
     parser.add_argument("--out", type=Path, help="run folder (default runs/<method>_N<N>_K<K>_<dynamics>_s<seed>)")
@@ -223,8 +307,13 @@ def resolve_config(args: argparse.Namespace) -> tuple[dict[str, Any], Path]:
             config[key] = getattr(args, flag)
     for assignment in args.overrides:
         apply_override(config, assignment)
-    w = {"robots": 3, "obstacles": 3, "dynamics": "holonomic"} | config["world"]
-    out = args.out or Path("runs") / f"{args.method}_N{w['robots']}_K{w['obstacles']}_{w['dynamics']}_s{config['algo']['seed']}"
+    defaults = WorldConfig()
+    try:
+        key = ConfigKey.of({"robots": defaults.robots, "obstacles": defaults.obstacles, "dynamics": defaults.dynamics,
+                            **config["world"]})
+    except (TypeError, ValueError) as error:
+        raise SystemExit(f"world config: {error}") from None
+    out = args.out or Path("runs") / f"{args.method}_{key.name}_s{config['algo']['seed']}"
     return config, out
 
 
@@ -241,8 +330,7 @@ class Run:
         self.trainer = build_trainer(config, self.train_world)
         out.mkdir(parents=True, exist_ok=True)
         self.writer = SummaryWriter(str(out / "tb"))
-        if hasattr(self.trainer, "set_logger"):
-            self.trainer.set_logger(str(out / "tb"))
+        self.trainer.set_logger(str(out / "tb"))
         self.progress = progress
         self.start = time.perf_counter()
         self.previous_wall = 0.0
@@ -272,10 +360,9 @@ class Run:
         t = self.trainer
         return {"method": self.method, "algorithm": self.config["algorithm"], "world": self.train_world.to_dict(),
                 "train_safety": self.config["train_safety"], "inference_safety": self.config["eval_safety"],
-                "algo": t.config.to_dict(), "obs_dim": t.obs_dim if hasattr(t, "obs_dim") else t.world.obs_dim,
-                "action_dim": t.action_dim if hasattr(t, "action_dim") else t.world.action_dim,
+                "algo": t.config.to_dict(), "obs_dim": t.obs_dim, "action_dim": t.action_dim,
                 "command": self.command, "seed": t.config.seed, "wall_time_s": round(self.wall_time, 3),
-                "steps": t.steps, "updates": getattr(getattr(t, "agent", None), "updates", None),
+                "steps": t.steps, "updates": t.updates,
                 "evaluation": evaluation, "best_score": None if self.best is None else list(self.best)}
 
     def save(self, name: str, evaluation: dict[str, Any] | None = None) -> None:
@@ -348,12 +435,10 @@ class Run:
         rate = (t.steps - self._last_log_steps) / max(now - self._last_log_time, 1e-9)
         self._last_log_steps, self._last_log_time = t.steps, now
         self.writer.add_scalar("time/env_steps_per_s", rate, t.steps)
-        for key, value in t.last_metrics.items():
+        for key, value in t.scalars().items():
             self.writer.add_scalar(key, value, t.steps)
-        if hasattr(t, "noise_std"):
-            self.writer.add_scalar("train/noise_std", t.noise_std(), t.steps)
         if t.finished:
-            for key in ("return", "length", "success", "collisions"):
+            for key in EPISODE_KEYS:
                 self.writer.add_scalar(f"train/episode_{key}", float(np.mean([e[key] for e in t.finished])), t.steps)
             t.finished.clear()
 

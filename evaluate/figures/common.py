@@ -9,14 +9,13 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-METHOD_COLORS: dict[str, str] = {"marl": "tab:red", "marl-rvo": "tab:blue", "cppo": "tab:orange", "rvo": "tab:green",
-                                 "gap": "tab:purple", "capt": "tab:brown"}
-_SPARE = ("tab:pink", "tab:olive", "tab:cyan", "tab:gray")
+from toolkit.methods import color  # noqa: E402
 
 
 def method_color(method: str) -> str:
-    """A fixed matplotlib colour per method, the same in every figure (unknown names: a stable spare)."""
-    return METHOD_COLORS.get(method) or _SPARE[sum(map(ord, method)) % len(_SPARE)]
+    """The method's colour from the table of methods (``toolkit/methods.py``), the same in every figure;
+    a name outside the table gets a stable spare colour."""
+    return color(method)
 
 
 def save_figure(figure: plt.Figure, path: Path) -> Path:

@@ -30,6 +30,7 @@ from envs.dynamics import DYNAMICS
 from evaluate.compare import DEFAULT_METHODS, compare
 from evaluate.figures.common import method_color, plt, save_figure
 from toolkit.evaluation import EVAL_SEED
+from toolkit.methods import ConfigKey, ordered
 from toolkit.policy import available_policies
 
 Table = dict[int, dict[str, dict[str, Any]]]  # obstacles -> method -> compare record
@@ -85,9 +86,8 @@ def collect(reports: Sequence[tuple[str, dict[str, Any]]]) -> tuple[Table, int, 
 
 
 def method_order(table: Table) -> list[str]:
-    """Methods present in ``table``: compare's order first, then any other in name order."""
-    present = {m for records in table.values() for m in records}
-    return [m for m in DEFAULT_METHODS if m in present] + sorted(present - set(DEFAULT_METHODS))
+    """Methods present in ``table``: the table of methods' order first, then any other in name order."""
+    return ordered({m for records in table.values() for m in records})
 
 
 def statistics(table: Table, robots: int, dynamics: str) -> list[dict[str, Any]]:
@@ -151,7 +151,7 @@ def run_compare(args: argparse.Namespace) -> list[tuple[str, dict[str, Any]]]:
     for obstacles in args.obstacles:
         config = WorldConfig(robots=args.robots, obstacles=obstacles, dynamics=args.dynamics)
         report = compare(args.methods, config, args.episodes, args.seed, args.workers, progress=not args.no_progress)
-        path = args.out / f"compare_N{args.robots}_K{obstacles}_{args.dynamics}.json"
+        path = args.out / f"compare_{ConfigKey.of(config).name}.json"
         path.write_text(json.dumps(report, indent=2))
         for method, reason in report["skipped"].items():
             print(f"skipped {method} with {obstacles} obstacles: {reason}", file=sys.stderr)
