@@ -24,8 +24,9 @@ from planners.assignment import get_assignment, positions_xy
 from planners.lattice import Lattice, LatticeConfig, LatticeSearch, Workspace, point_segment_distances
 from planners.trajectory import PiecewiseLinearTrajectory, min_separation
 
-GAP_ASSIGNMENTS = ("bottleneck", "min_sum")
-"""Assignment rules GAP accepts (names in :data:`planners.assignment.ASSIGNMENTS`)."""
+GAP_ASSIGNMENTS = ("bottleneck", "min_sum", "greedy_resolved")
+"""Assignment rules GAP accepts (names in :data:`planners.assignment.ASSIGNMENTS`); ``greedy_resolved`` (nearest
+goal by straight-line distance, duplicates resolved) is the paper's greedy rule, blind to obstacles."""
 BACKENDS = ("lattice", "ompl")
 """Single-robot path planners GAP accepts."""
 OMPL_PLANNERS: dict[str, Callable[[ob.SpaceInformation], ob.Planner]] = {
@@ -44,7 +45,7 @@ class GapConfig:
     lattice: LatticeConfig = LatticeConfig()
     """Lattice discretisation (resolution 0.1 m); used for the cost matrix by both back-ends."""
     assignment: str = "bottleneck"
-    """Goal assignment rule: "bottleneck" (lexicographic, as in GAP) or "min_sum"."""
+    """Goal assignment rule: "bottleneck" (lexicographic, as in GAP), "min_sum" or "greedy_resolved"."""
     backend: str = "lattice"
     """Path planner: "lattice" (shortest lattice path) or "ompl" (sampling-based, simplified)."""
     ompl_planner: str = "rrtconnect"
@@ -306,6 +307,9 @@ def plan_gap(
         assignment = get_assignment(config.assignment)(start_xy, goal_xy, search.costs, generator)
     except ValueError:
         return result(_unassignable_reason(search))
+    if not np.isfinite(search.costs[np.arange(len(assignment)), assignment]).all():  # greedy: blind to obstacles
+        robot = int(np.flatnonzero(~np.isfinite(search.costs[np.arange(len(assignment)), assignment]))[0])
+        return result(f"robot {robot}: {search.unreachable_reason(robot, int(assignment[robot]))}", assignment)
 
     paths: list[np.ndarray] = []
     for robot, goal in enumerate(assignment):

@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 CHECKPOINT_ROOT = ROOT / "checkpoints"
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 SAFETY_MODES: tuple[str, ...] = ("none", "sigmoid", "min")
-COMPARE_CHOICES: tuple[str, ...] = ("default", "shipped")
+COMPARE_CHOICES: tuple[str, ...] = ("default", "shipped", "request")
 
 
 @dataclass(frozen=True)
@@ -37,7 +37,8 @@ class Method:
     eval_safety: str  # world safety at evaluation and inference ("none": the method must be safe on its own)
     algorithm: str | None = None  # learned methods: the trainer (key of toolkit.train.TRAINERS); None: a planner
     train_safety: str | None = None  # learned methods: world safety while training
-    compare: str = "default"  # "default": in evaluate.compare's default list; "shipped": once a checkpoint is shipped
+    compare: str = "default"  # "default": in evaluate.compare's default list; "shipped": once a checkpoint is shipped;
+    # "request": only when named in --methods (reference variants)
 
     def __post_init__(self) -> None:
         if self.eval_safety not in SAFETY_MODES:
@@ -70,6 +71,10 @@ _ROWS: tuple[Method, ...] = (
     Method("rvo", "RVO", "tab:green", "planners.rvo", "none"),
     Method("gap", "GAP", "tab:purple", "planners.gap_policy", "none"),
     Method("capt", "CAPT", "tab:brown", "planners.capt", "none"),
+    Method("oracle", "Oracle (optimal assignment, shortest paths)", "black", "planners.oracle", "min"),
+    Method("rvo-keep", "RVO, paper's duplicate-goal rule", "tab:olive", "planners.variants", "none", compare="request"),
+    Method("gap-greedy", "GAP, greedy assignment, full speed", "tab:pink", "planners.variants", "none",
+           compare="request"),
     Method("marl-rvo-assigned", "MARL+RVO, assignment-shaped reward (not the paper's)", "tab:cyan", "toolkit.learned",
            "min", "maddpg", "sigmoid", compare="shipped"),
 )
