@@ -105,7 +105,7 @@ def safety_layer(seconds: float) -> dict[str, dict[str, float]]:
                 step(i)
             command = world.dynamics.command(world.headings, world.angular_velocities,
                                              np.random.default_rng(1).uniform(-1, 1, (BATCH, robots, world.action_dim)),
-                                             np.zeros((BATCH, robots, world.action_dim)))
+                                             np.zeros((BATCH, robots, world.action_dim)), world.velocities)
 
             def apply(_: int) -> None:
                 world.safety.apply(world.positions, world.velocities, command.velocity, command.direction,
@@ -178,21 +178,28 @@ def gap(seconds: float) -> dict[str, dict[str, float]]:
 
 
 def maddpg_updates(seconds: float) -> dict[str, dict[str, float]]:
-    """MADDPG update rounds per second (every robot's critic and actor + targets), batch 1024, N = 3 and 5.
+    """MADDPG update rounds per second (critics + actors + targets), N = 3 and 5, one torch thread, random
+    data in the buffer (K = 3).
 
-    ``paper``: the paper's network (hidden 128, one network per robot); ``shipped``: the shipped YAML's
-    (hidden 64, shared parameters). One torch thread, random data in the buffer (K = 3).
+    ``paper``: the paper's network (2-layer MLPs, hidden 128, one per robot, batch 1024); ``shipped``: the
+    shipped ``marl-rvo`` YAML's (size-agnostic set networks, its batch size); ``assigned``: the
+    ``marl-rvo-assigned`` YAML's (shared MLP, hidden 64).
     """
-    from toolkit.maddpg import measure_update_speed
+    from evaluate.bench_maddpg import measure_update_speed
+    from toolkit.maddpg import MADDPGConfig
+    from toolkit.train import load_config
 
-    variants = {"paper": {"hidden": 128, "share_parameters": False}, "shipped": {"hidden": 64, "share_parameters": True}}
-    return {f"N{n}": {name: measure_update_speed(n, 3, batch_size=1024, seconds=seconds, **kw)["updates_per_s"]
-                      for name, kw in variants.items()} for n in (3, 5)}
+    variants = {"paper": MADDPGConfig(hidden=128, batch_size=1024),
+                "shipped": MADDPGConfig.from_dict(load_config("marl-rvo")["algo"]),
+                "assigned": MADDPGConfig.from_dict(load_config("marl-rvo-assigned")["algo"])}
+    return {f"N{n}": {name: measure_update_speed(n, 3, seconds=seconds, config=config)["updates_per_s"]
+                      for name, config in variants.items()} for n in (3, 5)}
 
 
 def maddpg_training(seconds: float) -> dict[str, dict[str, float]]:
     """Training env-steps/s of MARL+RVO (sigmoid world, updates running) with the shipped ``marl-rvo`` YAML."""
-    from toolkit.maddpg import MADDPGConfig, measure_training_speed
+    from evaluate.bench_maddpg import measure_training_speed
+    from toolkit.maddpg import MADDPGConfig
     from toolkit.train import load_config
 
     algo = MADDPGConfig.from_dict(load_config("marl-rvo")["algo"])

@@ -1,5 +1,6 @@
 """MADDPG internals: Bellman updates, gradient isolation between robots, replay semantics, smoothness of the
-sigmoid-projected transition, the evaluation loop and the learned-policy registry."""
+sigmoid-projected transition, the evaluation loop, the learned-policy registry, the training signals of
+``toolkit/rewards.py`` and the size-agnostic set networks of ``toolkit/networks.py``."""
 
 from __future__ import annotations
 
@@ -14,7 +15,9 @@ from envs.scenario import Scenario
 from envs.world import World
 from toolkit.evaluation import evaluate
 from toolkit.learned import CallablePolicy
-from toolkit.maddpg import MADDPG, Batch, MADDPGConfig, MADDPGTrainer, ReplayBuffer, measure_update_speed
+from evaluate.bench_maddpg import measure_update_speed
+from toolkit import rewards
+from toolkit.maddpg import MADDPG, Batch, MADDPGConfig, MADDPGTrainer, ReplayBuffer
 from toolkit.policy import make_policy
 
 torch.set_num_threads(1)
@@ -197,85 +200,139 @@ def test_learned_policies_are_registered_and_name_the_missing_checkpoint() -> No
 
 
 def test_update_speed_probe_runs() -> None:
-    speed = measure_update_speed(robots=3, batch_size=64, hidden=16, seconds=0.2)
-    assert speed["updates_per_s"] > 0
+    speed = measure_update_speed(robots=3, seconds=0.2, config=MADDPGConfig(batch_size=64, hidden=16, network="set"))
+    assert speed["updates_per_s"] > 0 and speed["network"] == "set"
 
 
-def test_potential_shaping_adds_gamma_phi_next_minus_phi_and_is_off_by_default() -> None:
-    from toolkit.maddpg import coverage_potential
+# --- training signals ------------------------------------------------------------------------------
+def _collect_once(**changes) -> MADDPGTrainer:
+    trainer = MADDPGTrainer(MADDPGConfig(num_envs=4, hidden=16, learning_starts=0, buffer_size=100, **changes),
+                            WorldConfig(safety="sigmoid"))
+    trainer.total_timesteps = 100
+    return trainer
 
-    world_config = WorldConfig(safety="sigmoid")
-    plain = MADDPGTrainer(MADDPGConfig(num_envs=4, hidden=16, learning_starts=0, buffer_size=100), world_config)
-    shaped = MADDPGTrainer(MADDPGConfig(num_envs=4, hidden=16, learning_starts=0, buffer_size=100, shaping_weight=2.0),
-                           world_config)
-    before = coverage_potential(shaped.world)
+
+@pytest.mark.parametrize("signal", ["nearest", "assignment"])
+def test_potential_shaping_adds_gamma_phi_next_minus_phi_and_is_off_by_default(signal: str) -> None:
+    plain, shaped = _collect_once(), _collect_once(shaping_weight=2.0, reward_signal=signal)
+    before = rewards.potential(shaped.world, signal)
     assert before.shape == (4,) and (before < 0).all()
     for trainer in (plain, shaped):
-        trainer.total_timesteps = 100
         trainer.collect()
-    after = coverage_potential(shaped.world)
+    after = rewards.potential(shaped.world, signal)
     raw = plain.buffer.rewards[:4].double().numpy()  # same seed: same scenarios and actions
-    expected = raw + 2.0 * (0.95 * after - before)
-    assert np.allclose(shaped.buffer.rewards[:4].double().numpy(), expected, atol=1e-5)
+    assert np.allclose(shaped.buffer.rewards[:4].double().numpy(), raw + 2.0 * (0.95 * after - before), atol=1e-5)
 
 
-def test_nearest_goal_order_is_a_per_robot_permutation_of_the_goal_slots() -> None:
-    from envs.observation import GOAL_FEATURES, OWN_FEATURES
-    from toolkit.maddpg import order_goals
-
-    world = World(WorldConfig(robots=4, obstacles=2), num_envs=8, seed=3)
-    obs = torch.as_tensor(world.reset())
-    ordered = order_goals(obs, 4, "nearest")
-    span = slice(OWN_FEATURES, OWN_FEATURES + GOAL_FEATURES * 4)
-    goals, sorted_goals = obs[..., span].unflatten(-1, (4, 4)), ordered[..., span].unflatten(-1, (4, 4))
-    distances = sorted_goals[..., :2].norm(dim=-1)
-    assert (distances[..., 1:] >= distances[..., :-1]).all()  # nearest first, for every robot
-    nearest = torch.as_tensor(world.goal_distances()).min(dim=-1).values.float()
-    assert torch.allclose(distances[..., 0], nearest, atol=1e-5)
-    # same multiset of goal rows, nothing else touched
-    key = lambda g: g[..., 0] * 1000 + g[..., 1]  # noqa: E731
-    assert torch.equal(key(goals).sort(-1).values, key(sorted_goals).sort(-1).values)
-    assert torch.equal(ordered[..., :OWN_FEATURES], obs[..., :OWN_FEATURES])
-    assert torch.equal(ordered[..., span.stop:], obs[..., span.stop:])
-    assert order_goals(obs, 4, "global") is obs
-    with pytest.raises(ValueError, match="goal_order"):
-        MADDPGConfig(goal_order="alphabetical")
-
-
-def test_per_robot_dense_term_and_effort_penalty_reach_each_robots_critic() -> None:
-    from toolkit.maddpg import assignment_potential
-
-    world_config = WorldConfig(safety="sigmoid")
-    base = dict(num_envs=4, hidden=16, learning_starts=0, buffer_size=100)
-    plain = MADDPGTrainer(MADDPGConfig(**base), world_config)
-    per_robot = MADDPGTrainer(MADDPGConfig(**base, dense_weight=2.0, dense_per_robot=True, effort_weight=0.5), world_config)
+def test_per_robot_dense_term_reaches_each_robots_critic() -> None:
+    plain, per_robot = _collect_once(), _collect_once(dense_weight=2.0, dense_per_robot=True, reward_signal="assignment")
     for trainer in (plain, per_robot):
-        trainer.total_timesteps = 100
         trainer.collect()
-    share = assignment_potential(per_robot.world, per_robot=True)  # (B, N), sums to the team potential
+    share = rewards.assignment_terms(per_robot.world)  # (B, N): each robot's term of the best assignment
     assert share.shape == (4, 3)
-    assert np.allclose(share.sum(axis=1), assignment_potential(per_robot.world))
-    actions = per_robot.buffer.actions[:4].double().numpy()
-    expected = (plain.buffer.rewards[:4].double().numpy()[:, None] + 2.0 * share
-                - 0.5 * np.square(actions).sum(axis=2))
+    cost = per_robot.world.goal_distances() + per_robot.world.heading_distances()
+    best = min(sum(cost[0, i, p[i]] for i in range(3)) for p in __import__("itertools").permutations(range(3)))
+    assert np.isclose(-share[0].sum(), best)  # really the optimal permutation
+    expected = plain.buffer.rewards[:4].double().numpy()[:, None] + 2.0 * share
     assert per_robot.buffer.rewards.shape == (100, 3)
     assert np.allclose(per_robot.buffer.rewards[:4].double().numpy(), expected, atol=1e-5)
 
 
-def test_fine_goal_features_append_centimetre_offsets_to_actor_and_critic_inputs() -> None:
-    from envs.observation import GOAL_FEATURES, OWN_FEATURES
-    from toolkit.maddpg import GoalFeatures
+def test_assignment_free_signal_is_one_team_reward_and_refuses_per_robot_rewards() -> None:
+    trainer = _collect_once(dense_weight=1.0, shaping_weight=1.0, shaping_precision=1.0)
+    trainer.collect()
+    assert trainer.buffer.rewards.shape == (100,)  # one value per transition, the same for every robot
+    assert trainer.config.assignment_free and not MADDPGConfig(reward_signal="assignment", dense_weight=1.0).assignment_free
+    with pytest.raises(ValueError, match="dense_per_robot"):
+        MADDPGConfig(dense_weight=1.0, dense_per_robot=True)  # nearest is the default signal
+    with pytest.raises(ValueError, match="network"):
+        MADDPGConfig(network="set", reward_signal="assignment", dense_weight=1.0, dense_per_robot=True)
 
-    world = World(WorldConfig(robots=3, obstacles=3), num_envs=4, seed=5)
+
+def _relabeled_world(robot_order: np.ndarray, goal_order: np.ndarray, obstacle_order: np.ndarray,
+                     robots: int = 4, obstacles: int = 3, envs: int = 6) -> tuple[World, World]:
+    """The same scenes with robots, goals and obstacles relabeled (no actuator noise: it is drawn per robot slot)."""
+    config = WorldConfig(robots=robots, obstacles=obstacles, safety="sigmoid", force_noise_std=0.0)
+    world = World(config, num_envs=envs, seed=11)
+    world.reset()
+    s = world.scenario()
+    other = World(config, num_envs=envs, seed=11)
+    other.reset(scenarios=Scenario(s.starts[:, robot_order], s.start_headings[:, robot_order], s.goals[:, goal_order],
+                                   s.obstacle_centres[:, obstacle_order], s.obstacle_radii[:, obstacle_order]))
+    return world, other
+
+
+def test_no_marl_rvo_reward_term_changes_when_goals_and_robots_are_relabeled() -> None:
+    """The team reward (world terms + the trainer's assignment-free shaping, dense term and well) of the shipped
+    marl-rvo recipe is the same number after relabeling goals and robots, and for every robot."""
+    from toolkit.train import load_config
+
+    config = MADDPGConfig.from_dict(load_config("marl-rvo")["algo"])
+    assert config.assignment_free and not config.per_robot_rewards
+    signal = config.training_signal
+    world, other = _relabeled_world(np.array([2, 0, 3, 1]), np.array([3, 1, 0, 2]), np.array([1, 2, 0]))
+    actions = np.random.default_rng(0).uniform(-1, 1, (6, 4, world.action_dim))
+    befores = [signal.before(w) for w in (world, other)]
+    results = [world.step(actions), other.step(actions[:, [2, 0, 3, 1]])]
+    values = [signal.rewards(w, r.rewards, r.terminated, b) for w, r, b in zip((world, other), results, befores)]
+    assert values[0].shape == (6,)
+    assert np.allclose(values[0], values[1], atol=1e-9)
+    assert np.allclose(rewards.nearest_terms(world, 1.0).sum(1), rewards.nearest_terms(other, 1.0).sum(1))
+
+
+def test_retired_options_load_at_their_only_value_and_are_refused_otherwise() -> None:
+    old = {"goal_order": "global", "effort_weight": 0.0, "target_noise": 0.0, "policy_delay": 1, "reward_scale": 1.0,
+           "shaping_per_robot": False, "goal_fine_scale": 0.0, "target_noise_clip": 0.5, "shaping_potential": "assignment",
+           "dense_weight": 1.0, "dense_per_robot": True, "hidden": 64}
+    config = MADDPGConfig.from_dict(old)
+    assert config.reward_signal == "assignment" and config.network == "mlp"
+    with pytest.raises(ValueError, match="goal_order"):
+        MADDPGConfig.from_dict({**old, "goal_order": "nearest"})
+
+
+# --- size-agnostic networks --------------------------------------------------------------------------
+def _set_agent(hidden: int = 16) -> MADDPG:
+    torch.manual_seed(0)
+    return MADDPG(4, 7 + 4 * 4 + 5 * 3 + 4 * 3, 3, MADDPGConfig(network="set", hidden=hidden, heads=4))
+
+
+def test_set_networks_are_equivariant_and_invariant_under_relabeling() -> None:
+    """Permuting robots permutes the actor's actions and leaves the team Q unchanged; permuting goals or
+    obstacles changes neither (the scenes are placed so that no two sensed entities tie in distance)."""
+    robot_order, goal_order, obstacle_order = np.array([2, 0, 3, 1]), np.array([3, 1, 0, 2]), np.array([1, 2, 0])
+    world, other = _relabeled_world(robot_order, goal_order, obstacle_order)
+    agent = _set_agent()
+    obs, obs_other = (torch.as_tensor(w.observations()) for w in (world, other))
+    actions, _ = agent.actors(obs)
+    actions_other, _ = agent.actors(obs_other)
+    assert torch.allclose(actions[:, robot_order], actions_other, atol=1e-5)
+    assert actions.std(dim=1).mean() > 1e-3  # not a constant: robots act differently
+    joint = torch.rand(obs.shape[0], 4, 3) * 2 - 1
+    q = agent.critics(obs, joint)
+    assert q.shape == (obs.shape[0],)
+    assert torch.allclose(q, agent.critics(obs_other, joint[:, robot_order]), atol=1e-5)
+    assert not torch.allclose(q, agent.critics(obs, joint.flip(-1)), atol=1e-5)  # Q does depend on the actions
+
+
+def test_one_set_network_runs_at_any_team_size_and_warm_starts_a_larger_team() -> None:
+    small = MADDPGTrainer(MADDPGConfig(network="set", hidden=16, num_envs=2, buffer_size=64), WorldConfig(robots=3, obstacles=3))
+    large = MADDPGTrainer(MADDPGConfig(network="set", hidden=16, num_envs=2, buffer_size=64, seed=5),
+                          WorldConfig(robots=5, obstacles=2))
+    large.load(small.model_state(), None)  # a warm start: another N and K, the same parameter shapes
+    obs5 = large.world.observations()
+    assert torch.equal(torch.as_tensor(small.agent.act(obs5)), torch.as_tensor(large.agent.act(obs5)))
+    assert large.act(obs5).shape == (2, 5, 3) and small.act(small.world.observations()).shape == (2, 3, 3)
+    for name, tensor in small.model_state().items():
+        assert torch.equal(large.model_state()[name], tensor)
+
+
+def test_team_critic_actor_step_uses_every_robots_action_gradient() -> None:
+    agent = _set_agent()
+    world = World(WorldConfig(robots=4, obstacles=3), num_envs=8, seed=2)
     obs = torch.as_tensor(world.reset())
-    features = GoalFeatures(3, fine_scale=0.05)
-    seen = features(obs)
-    assert features.extra == 6 and seen.shape == (4, 3, obs.shape[-1] + 6)
-    assert torch.equal(seen[..., :obs.shape[-1]], obs)
-    offsets = obs[..., OWN_FEATURES:OWN_FEATURES + 3 * GOAL_FEATURES].unflatten(-1, (3, GOAL_FEATURES))[..., :2]
-    assert torch.allclose(seen[..., obs.shape[-1]:], torch.tanh(offsets / 0.05).flatten(-2))
-    agent = MADDPG(3, obs.shape[-1], 3, MADDPGConfig(hidden=16, goal_fine_scale=0.05))
-    assert agent.actors.nets[0][0].in_features == obs.shape[-1] + 6
-    assert agent.act(obs.numpy()).shape == (4, 3, 3)
-    batch = Batch(obs=obs, actions=torch.zeros(4, 3, 3), rewards=torch.zeros(4), next_obs=obs, dones=torch.zeros(4))
-    assert np.isfinite(agent.update(batch)["loss/critic"])
+    batch = Batch(obs=obs, actions=torch.zeros(8, 4, 3), rewards=-torch.ones(8), next_obs=obs, dones=torch.zeros(8))
+    before = agent.critic_loss(batch).item()
+    for _ in range(40):
+        metrics = agent.update(batch)
+    assert agent.bellman_targets(batch).shape == (8, 1)
+    assert np.isfinite(metrics["loss/actor"]) and agent.critic_loss(batch).item() < before

@@ -34,19 +34,19 @@ LEARNED_PINNED = {
     ("cppo", 3, 3, "holonomic"): (0, 3, 29408),
     ("cppo", 3, 3, "unicycle"): (0, 0, 30000),
     ("cppo", 3, 4, "holonomic"): (0, 0, 30000),
-    ("marl", 3, 2, "holonomic"): (178, 0, 30000),
-    ("marl", 3, 3, "holonomic"): (213, 2, 28001),
-    ("marl", 3, 4, "holonomic"): (256, 0, 30000),
-    ("marl", 4, 3, "holonomic"): (340, 0, 30000),
-    ("marl", 5, 3, "holonomic"): (449, 0, 30000),
-    ("marl-rvo", 3, 2, "holonomic"): (0, 62, 13688),
-    ("marl-rvo", 3, 3, "holonomic"): (0, 93, 5343),
-    ("marl-rvo", 3, 3, "unicycle"): (0, 0, 30000),
-    ("marl-rvo", 3, 4, "holonomic"): (0, 78, 9776),
-    ("marl-rvo", 4, 3, "holonomic"): (0, 2, 29487),
-    ("marl-rvo", 5, 3, "holonomic"): (0, 0, 30000),
+    ("marl-assigned", 3, 2, "holonomic"): (178, 0, 30000),
+    ("marl-assigned", 3, 3, "holonomic"): (213, 2, 28001),
+    ("marl-assigned", 3, 4, "holonomic"): (256, 0, 30000),
+    ("marl-assigned", 4, 3, "holonomic"): (340, 0, 30000),
+    ("marl-assigned", 5, 3, "holonomic"): (449, 0, 30000),
+    ("marl-rvo-assigned", 3, 2, "holonomic"): (0, 62, 13688),
+    ("marl-rvo-assigned", 3, 3, "holonomic"): (0, 93, 5343),
+    ("marl-rvo-assigned", 3, 3, "unicycle"): (0, 0, 30000),
+    ("marl-rvo-assigned", 3, 4, "holonomic"): (0, 78, 9776),
+    ("marl-rvo-assigned", 4, 3, "holonomic"): (0, 2, 29487),
+    ("marl-rvo-assigned", 5, 3, "holonomic"): (0, 0, 30000),
 }
-SAFE_AT_INFERENCE = ("marl-rvo", "cppo")
+SAFE_AT_INFERENCE = ("marl-rvo", "marl-rvo-assigned", "cppo")
 
 
 def learned_outcome(method: str, robots: int, obstacles: int, dynamics: str) -> tuple[int, int, int]:

@@ -114,12 +114,12 @@ class MADDPGPolicy(LearnedPolicy):
     algorithm = "maddpg"
 
     def _build(self, checkpoint: Checkpoint) -> Callable[[np.ndarray], np.ndarray]:
-        from toolkit.maddpg import Actors, MADDPGConfig
+        from toolkit.maddpg import MADDPGConfig, build_actor
 
         meta = checkpoint.meta
         try:
             config = MADDPGConfig.from_dict(meta["algo"])
-            actors = Actors.from_config(meta["world"]["robots"], meta["obs_dim"], meta["action_dim"], config)
+            actors = build_actor(meta["world"]["robots"], meta["obs_dim"], meta["action_dim"], config)
         except (KeyError, TypeError, ValueError) as error:
             raise CheckpointError(f"checkpoint {checkpoint.path}: meta.json is incomplete ({error})") from None
         load_state_dict_checked(actors, prefixed(checkpoint.model, "actors"), checkpoint.path)
@@ -145,6 +145,22 @@ class MARLRVOPolicy(MADDPGPolicy):
     """MARL+RVO (paper Algorithm 1): trained with the sigmoid VO projection, run with the min projection."""
 
     name = "marl-rvo"
+    safety = METHODS[name].eval_safety
+
+
+@register_policy
+class MARLRVOAssignedPolicy(MADDPGPolicy):
+    """The ablation: MARL+RVO trained with an assignment-shaped, per-robot reward (not the paper's)."""
+
+    name = "marl-rvo-assigned"
+    safety = METHODS[name].eval_safety
+
+
+@register_policy
+class MARLAssignedPolicy(MADDPGPolicy):
+    """The ablation without a safety layer: MARL trained with the assignment-shaped reward (not the paper's)."""
+
+    name = "marl-assigned"
     safety = METHODS[name].eval_safety
 
 

@@ -77,6 +77,8 @@ _ROWS: tuple[Method, ...] = (
            compare="request"),
     Method("marl-rvo-assigned", "MARL+RVO, assignment-shaped reward (not the paper's)", "tab:cyan", "toolkit.learned",
            "min", "maddpg", "sigmoid", compare="shipped"),
+    Method("marl-assigned", "MARL, assignment-shaped reward (not the paper's)", "tab:gray", "toolkit.learned",
+           "none", "maddpg", "none", compare="shipped"),
 )
 METHODS: dict[str, Method] = {m.name: m for m in _ROWS}
 """Every method, in the order of tables and legends."""

@@ -1,0 +1,12 @@
+# MARL+RVO with an assignment-shaped, per-robot reward: NOT the paper's method (an ablation). Critic n gets
+# robot n's own term of the best (min-sum) robot-to-goal assignment, and the shaping potential is the same
+# assignment's cost. This is the recipe of session 2's shipped marl-rvo checkpoints (docs/TUNING.md); it
+# shows what an assignment in the training signal buys next to the paper-principle marl-rvo.
+base: marl-rvo
+method: marl-rvo-assigned
+algo:
+  network: mlp              # per-robot critics (per-robot rewards need them); one shared actor/critic + one-hot
+  hidden: 64
+  share_parameters: true
+  reward_signal: assignment # min-sum assignment of robots to goals (toolkit/rewards.py)
+  dense_per_robot: true     # critic n's dense term is robot n's own share
