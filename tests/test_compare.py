@@ -1,47 +1,83 @@
-"""evaluate.compare: stable JSON shape, worker-count invariance, clear errors."""
+"""evaluate.compare: stable JSON shape, worker-count invariance, intervals, brakes, overrides, clear errors."""
 
 from __future__ import annotations
 
+import csv
 import json
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from evaluate.compare import main
+from envs.config import SAFETY_MODES
+from evaluate import compare as compare_module
+from evaluate.compare import build_parser, main
+from evaluate.stats import wilson_interval
+from toolkit.methods import CHECKPOINT_ROOT, learned_methods
 
-KEYS = {"episodes", "success_rate", "collisions", "collision_episodes", "time_to_goal", "projections_per_episode",
-        "step_ms", "planning_ms", "path_length", "planning_failures", "failure_reasons", "wall_time_s", "per_episode"}
+KEYS = {"episodes", "successes", "success_rate", "success_interval", "collisions", "collision_episodes",
+        "time_to_goal", "time_to_goal_interval", "projections_per_episode", "projected_share", "brakes_per_episode",
+        "braked_share", "safety", "step_ms", "planning_ms", "path_length", "planning_failures", "failure_reasons",
+        "wall_time_s", "per_episode"}
+HEAD_ON = {"scenarios": [{"starts": [[-0.5, 0.0], [0.5, 0.0]], "goals": [[0.5, 0.0, 0.0], [-0.5, 0.0, 3.14159]]},
+                         {"starts": [[-0.5, 0.3], [0.5, 0.3]], "goals": [[0.5, 0.3, 0.0], [-0.5, 0.3, 3.14159]]}]}
+GOAL_INDEX = '''
+import numpy as np
+from envs.policy import Policy
+from planners.tracking import track
+
+
+class GoalIndex(Policy):
+    """Robot i drives straight at goal i at full speed (head-on in the HEAD_ON scenarios)."""
+
+    name = "goal-index"
+    safety = "min"
+
+    def act(self, world):
+        c = world.config
+        offset = world.goals[..., :2] - world.positions
+        distance = np.linalg.norm(offset, axis=-1, keepdims=True)
+        return track(world, offset / np.maximum(distance, 1e-9) * np.minimum(c.max_speed, distance / c.dt),
+                     world.goals[..., 2])
+'''
 
 
 def test_json_shape_and_worker_invariance(tmp_path) -> None:
     reports = []
     for workers in (1, 2):
         path = tmp_path / f"w{workers}.json"
-        main(["--methods", "rvo,gap,capt", "--episodes", "6", "--workers", str(workers), "--json", str(path),
+        main(["--methods", "rvo,gap,capt,oracle", "--episodes", "6", "--workers", str(workers), "--json", str(path),
               "--csv", str(tmp_path / "c.csv"), "--markdown", str(tmp_path / "m.md"), "--no-progress"])
         reports.append(json.loads(path.read_text()))
     first, second = reports
     assert set(first) == {"config", "methods", "skipped"}
-    assert set(first["methods"]) == {"rvo", "gap"} and "capt" in first["skipped"]
+    assert set(first["methods"]) == {"rvo", "gap", "oracle"} and "capt" in first["skipped"]
     for name, record in first["methods"].items():
         assert set(record) == KEYS
         assert set(record["time_to_goal"]) == {"mean", "median", "p25", "p75"}
         check_per_episode(record)
+        check_intervals(record)
         timing = {"step_ms", "planning_ms", "wall_time_s"}
         assert {k: v for k, v in record.items() if k not in timing} == \
                {k: v for k, v in second["methods"][name].items() if k not in timing}
-    assert (tmp_path / "m.md").read_text().startswith("| measure | rvo | gap |")
+    assert first["methods"]["oracle"]["safety"] == "min" and first["methods"]["rvo"]["safety"] == "none"
+    markdown = (tmp_path / "m.md").read_text()
+    assert markdown.startswith("Configuration: 3 robots, 3 obstacles, holonomic dynamics, 6 episodes, seed 10000")
+    assert "| measure | rvo | gap | oracle |" in markdown and "successful episodes only" in markdown
 
 
 def check_per_episode(record: dict) -> None:
     """``per_episode`` lists every episode and agrees with the summary statistics."""
     episodes = record["per_episode"]
-    assert set(episodes) == {"success", "time_to_goal_s", "collisions"}
+    assert set(episodes) == {"success", "time_to_goal_s", "collisions", "brakes"}
     assert all(len(values) == record["episodes"] for values in episodes.values())
     success, times, collisions = episodes["success"], episodes["time_to_goal_s"], episodes["collisions"]
     assert all(isinstance(s, bool) for s in success) and all(isinstance(c, int) for c in collisions)
-    assert sum(success) / record["episodes"] == pytest.approx(record["success_rate"])
+    assert sum(success) / record["episodes"] == pytest.approx(record["success_rate"]) and sum(success) == \
+        record["successes"]
     assert sum(collisions) == record["collisions"] and sum(c > 0 for c in collisions) == record["collision_episodes"]
+    assert sum(episodes["brakes"]) / record["episodes"] == pytest.approx(record["brakes_per_episode"])
     for won, time, contacts in zip(success, times, collisions):
         if won:  # success: all goals covered, no collision
             assert time is not None and 0 < time and contacts == 0
@@ -53,7 +89,152 @@ def check_per_episode(record: dict) -> None:
         assert record["time_to_goal"]["mean"] is None
 
 
-def test_unknown_method_is_refused(capsys) -> None:
+def check_intervals(record: dict) -> None:
+    """The success interval is the Wilson interval; the time interval brackets the mean of ``count`` successes."""
+    wilson = wilson_interval(record["successes"], record["episodes"])
+    assert (record["success_interval"]["low"], record["success_interval"]["high"]) == (wilson.low, wilson.high)
+    assert record["success_interval"]["low"] <= record["success_rate"] <= record["success_interval"]["high"]
+    interval = record["time_to_goal_interval"]
+    assert interval["count"] == record["successes"] and interval["confidence"] == 0.95
+    if interval["count"]:
+        assert interval["low"] <= record["time_to_goal"]["mean"] <= interval["high"]
+    else:
+        assert interval["low"] is None and interval["high"] is None
+
+
+@pytest.fixture
+def head_on(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """``goalindex.py`` (robot i drives at goal i) in the working directory and two head-on scenarios."""
+    (tmp_path / "goalindex.py").write_text(GOAL_INDEX)
+    (tmp_path / "head_on.json").write_text(json.dumps(HEAD_ON))
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    return tmp_path / "head_on.json"
+
+
+def shipped_checkpoint() -> tuple[str, Path]:
+    """A shipped N3_K3_holonomic checkpoint of some learned method (its method, its folder)."""
+    for method in learned_methods():
+        folder = CHECKPOINT_ROOT / method / "N3_K3_holonomic"
+        if (folder / "meta.json").is_file():
+            return method, folder
+    pytest.skip("no shipped N3_K3_holonomic checkpoint of a learned method")
+
+
+def test_safety_override_brakes_and_scenarios(head_on: Path) -> None:
+    """Two robots driven head-on: without a safety layer they collide; under min the layer projects and brakes."""
+    runs = {}
+    for mode in ("none", "min"):
+        out = head_on.parent / f"{mode}.json"
+        main(["--methods", "goalindex:GoalIndex", "--scenario", str(head_on), "--safety", mode, "--workers", "1",
+              "--json", str(out), "--no-progress"])
+        runs[mode] = json.loads(out.read_text())
+    none, safe = (runs[m]["methods"]["goalindex:GoalIndex"] for m in ("none", "min"))
+    assert runs["min"]["config"]["world"]["robots"] == 2 and runs["min"]["config"]["episodes"] == 2
+    assert runs["min"]["config"]["safety"] == "min" and runs["min"]["config"]["scenario"] == str(head_on)
+    assert none["safety"] == "none" and none["collisions"] > 0 and none["brakes_per_episode"] == 0
+    assert safe["safety"] == "min" and safe["collisions"] == 0 and safe["brakes_per_episode"] > 0
+    robot_steps = 2 * sum(t / 0.1 for t in safe["per_episode"]["time_to_goal_s"])  # both episodes succeed
+    assert safe["braked_share"] == pytest.approx(sum(safe["per_episode"]["brakes"]) / robot_steps)
+
+
+@pytest.mark.skipif("vo" not in SAFETY_MODES, reason="the world has no 'vo' safety mode")
+def test_vo_mode_has_no_brake(head_on: Path) -> None:
+    out = head_on.parent / "vo.json"
+    main(["--methods", "goalindex:GoalIndex", "--scenario", str(head_on), "--safety", "vo", "--workers", "1",
+          "--json", str(out), "--no-progress"])
+    record = json.loads(out.read_text())["methods"]["goalindex:GoalIndex"]
+    assert record["safety"] == "vo" and record["brakes_per_episode"] == 0 and record["projections_per_episode"] > 0
+
+
+def test_scenario_file_errors(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    mixed = {"scenarios": [HEAD_ON["scenarios"][0], {"starts": [[0.0, 0.5]], "goals": [[0.0, -0.5, 0.0]]}]}
+    (tmp_path / "mixed.yaml").write_text(json.dumps(mixed))  # JSON is YAML
+    (tmp_path / "head_on.json").write_text(json.dumps(HEAD_ON))
+    for argv, message in ((["--scenario", str(tmp_path / "mixed.yaml")], "same numbers of robots and obstacles"),
+                          (["--scenario", str(tmp_path / "none.json")], "cannot read it"),
+                          (["--scenario", str(tmp_path / "head_on.json"), "--robots", "3"], "--robots 3"),
+                          (["--scenario", str(tmp_path / "head_on.json"), "--episodes", "5"], "one episode each")):
+        with pytest.raises(SystemExit):
+            main(["--methods", "rvo", *argv])
+        assert message in capsys.readouterr().err
+
+
+def test_checkpoint_and_run_folder_evaluate_a_users_model(tmp_path: Path) -> None:
+    method, shipped = shipped_checkpoint()
+    run = tmp_path / "runs" / "mine"
+    shutil.copytree(shipped, run / "best")
+    reports = {}
+    for flag, path in (("--run", run), ("--checkpoint", run / "best"), (None, None)):
+        out = tmp_path / f"{flag}.json"
+        main(["--episodes", "4", "--workers", "1", "--json", str(out), "--no-progress",
+              *([flag, str(path)] if flag else ["--methods", method])])
+        reports[flag] = json.loads(out.read_text())
+    mine = reports["--run"]
+    assert list(mine["methods"]) == [method] and mine["config"]["checkpoint"]["path"] == str(run / "best")
+    assert mine["config"]["world"]["robots"] == 3  # from the checkpoint
+    for flag in ("--checkpoint", None):  # same weights: the same outcomes as the shipped checkpoint
+        assert mine["methods"][method]["per_episode"] == reports[flag]["methods"][method]["per_episode"]
+
+
+def test_checkpoint_needs_exactly_one_learned_method(capsys: pytest.CaptureFixture) -> None:
+    method, shipped = shipped_checkpoint()
+    other = next(m for m in learned_methods() if m != method)
+    for methods, message in ((f"{method},{other}", "exactly one learned method"), ("rvo", "exactly one learned method"),
+                             (other, f"trained for {method!r}, not {other!r}")):
+        with pytest.raises(SystemExit):
+            main(["--methods", methods, "--checkpoint", str(shipped)])
+        assert message in capsys.readouterr().err
     with pytest.raises(SystemExit):
-        main(["--methods", "teleport"])
-    assert "unknown method" in capsys.readouterr().err
+        main(["--run", str(shipped)])
+    assert "not a training run folder" in capsys.readouterr().err
+
+
+def test_bad_requests_fail_before_any_evaluation(tmp_path: Path, capsys: pytest.CaptureFixture,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    def no_evaluation(*args, **kwargs):
+        raise AssertionError("the evaluation started")
+
+    monkeypatch.setattr(compare_module, "compare", no_evaluation)
+    cases = ((["--methods", ""], "--methods: name at least one method"),
+             (["--methods", "rvo", "--obstacles", "40"], "obstacles"),
+             (["--methods", "rvo", "--robots", "200"], "robots"),
+             (["--methods", "rvo", "--json", str(tmp_path / "missing" / "r.json")], "does not exist"),
+             (["--methods", "rvo", "--csv", str(tmp_path)], "is a directory"),
+             (["--methods", "rvo,rvo"], "listed twice"),
+             (["--methods", "teleport"], "unknown method"))
+    for argv, message in cases:
+        with pytest.raises(SystemExit):
+            main(argv)
+        err = capsys.readouterr().err
+        assert message in err and "Traceback" not in err
+        assert len([line for line in err.splitlines() if line.startswith("python -m evaluate.compare: error")]) == 1
+
+
+def test_redirected_table_and_csv_keep_full_numbers(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    path = tmp_path / "c.csv"
+    report = main(["--methods", "rvo,gap-greedy,oracle", "--episodes", "4", "--workers", "1", "--csv", str(path),
+                   "--no-progress"])
+    out = capsys.readouterr().out  # captured: not a terminal
+    assert "…" not in out
+    for row in compare_module.table_rows(report)[1]:
+        for cell in row:
+            assert cell in out
+    rows = list(csv.DictReader(path.open()))
+    assert [r["method"] for r in rows] == ["rvo", "gap-greedy", "oracle"]
+    for r in rows:
+        assert (r["robots"], r["obstacles"], r["dynamics"], r["episodes"], r["seed"]) == ("3", "3", "holonomic", "4",
+                                                                                           "10000")
+        for key, value in r.items():
+            if "." in value and key != "method":
+                assert len(value.split(".")[1]) <= 5, (key, value)
+
+
+def test_help_is_plain_sentences_with_defaults() -> None:
+    parser = build_parser()
+    for action in parser._actions:
+        if action.dest == "help":
+            continue
+        assert action.help and action.help[0].isupper() and action.help.rstrip().endswith("."), action.dest
+        assert "Default" in action.help, action.dest
+        assert "`" not in action.help and "**" not in action.help, action.dest
