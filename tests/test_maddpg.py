@@ -336,3 +336,44 @@ def test_team_critic_actor_step_uses_every_robots_action_gradient() -> None:
         metrics = agent.update(batch)
     assert agent.bellman_targets(batch).shape == (8, 1)
     assert np.isfinite(metrics["loss/actor"]) and agent.critic_loss(batch).item() < before
+
+
+# --- recipes through the training CLI ------------------------------------------------------------------
+TINY_CLI = ["--num-envs", "8", "--eval-every", "160", "--eval-episodes", "2", "--no-progress", "--timesteps", "320",
+            "--set", "test_episodes=2", "--set", "world.episode_length=20", "--set", "checkpoint_every=160",
+            "--set", "hidden=16", "--set", "batch_size=32", "--set", "learning_starts=64", "--set", "buffer_size=1000"]
+
+
+@pytest.mark.parametrize("method", ["marl-rvo", "marl", "marl-rvo-assigned", "marl-assigned"])
+def test_each_maddpg_recipe_trains_through_the_cli(method: str, tmp_path) -> None:
+    import yaml
+
+    from toolkit import train
+
+    assert train.main([method, "--out", str(tmp_path / method), *TINY_CLI]) == 0
+    config = yaml.safe_load((tmp_path / method / "config.yaml").read_text())
+    algo = MADDPGConfig.from_dict(config["algo"])
+    assert algo.assignment_free == (not method.endswith("assigned"))
+    assert algo.network == ("mlp" if method.endswith("assigned") else "set")
+    assert (method in ("marl", "marl-assigned")) == (config["train_safety"] == "none")
+
+
+def test_warm_start_loads_a_smaller_teams_checkpoint_and_records_the_chain(tmp_path) -> None:
+    import json
+
+    from toolkit import train
+    from toolkit.checkpoint import load_checkpoint
+
+    assert train.main(["marl-rvo", "--robots", "3", "--out", str(tmp_path / "n3"), *TINY_CLI]) == 0
+    parent = load_checkpoint(tmp_path / "n3" / "latest")
+    assert train.main(["marl-rvo", "--robots", "4", "--obstacles", "2", "--init-from", str(tmp_path / "n3" / "latest"),
+                       "--out", str(tmp_path / "n4"), *TINY_CLI[:-2], "--set", "learning_starts=100000",
+                       "--set", "buffer_size=100000"]) == 0  # no update: the networks stay the parent's
+    child = load_checkpoint(tmp_path / "n4" / "latest")
+    assert child.meta["parent"]["key"] == "N3_K3_holonomic" and child.meta["parent"]["steps"] == parent.meta["steps"]
+    assert all(torch.equal(child.model[name], tensor) for name, tensor in parent.model.items())
+    results = json.loads((tmp_path / "n4" / "results.json").read_text())
+    assert results["chain_wall_time_s"] >= results["wall_time_s"] + parent.meta["wall_time_s"] - 0.2
+    with pytest.raises(SystemExit, match="init-from"):  # an MLP checkpoint cannot start a set-network run
+        train.main(["marl-rvo-assigned", "--robots", "4", "--init-from", str(tmp_path / "n3" / "latest"),
+                    "--out", str(tmp_path / "bad"), *TINY_CLI])

@@ -1,7 +1,7 @@
 """Train a learned method of the table of methods (``toolkit/methods.py``): MARL, MARL+RVO, C-PPO, ...
 
     python -m toolkit.train METHOD [--robots N] [--obstacles K] [--dynamics DYNAMICS]
-        [--seed S] [--timesteps T] [--out DIR] [--config YAML] [--set key=value ...] [--resume]
+        [--seed S] [--timesteps T] [--out DIR] [--config YAML] [--set key=value ...] [--resume] [--init-from CKPT]
         [--eval-every STEPS] [--eval-episodes E] [--num-envs B] [--time-limit MINUTES] [--no-progress]
 
 Configuration: ``toolkit/configs/<method>.yaml`` (or ``--config``), then the flags, then ``--set`` (dotted
@@ -65,7 +65,7 @@ from toolkit.methods import CONFIG_DIR, ConfigKey, method as method_row, trainab
 
 RUN_KEYS: tuple[str, ...] = ("method", "algorithm", "train_safety", "eval_safety", "timesteps", "eval_every",
                              "eval_episodes", "eval_seed", "test_episodes", "test_seed", "checkpoint_every",
-                             "log_every", "world", "algo")
+                             "log_every", "world", "algo", "parent")
 CSV_FIELDS: tuple[str, ...] = ("step", "wall_time_s", "split", "checkpoint", "episodes", "success_rate",
                                "mean_time_to_goal", "collisions", "collision_episodes", "coverage_rate",
                                "mean_return", "eval_time_s")
@@ -267,6 +267,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override a config entry (repeatable)")
     parser.add_argument("--resume", action="store_true", help="continue from DIR/latest")
+    parser.add_argument("--init-from", type=Path, metavar="CHECKPOINT",
+                        help="warm start: load the networks of this checkpoint (or run folder's best/latest) before "
+                             "training; with the size-agnostic 'set' networks it may come from another team size, "
+                             "obstacle count or dynamics model (a curriculum); the run records it as its parent")
     parser.add_argument("--eval-every", type=int, help="validation period in transitions (0: only the final test)")
     parser.add_argument("--eval-episodes", type=int, help="validation episodes")
     parser.add_argument("--num-envs", type=int, help="B, environments stepped together")
@@ -277,6 +281,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def resolve_config(args: argparse.Namespace) -> tuple[dict[str, Any], Path]:
     """The run's configuration and folder from the YAML (or the saved run on --resume) and the flags."""
+    if args.resume and args.init_from is not None:
+        raise SystemExit("--init-from starts a new run from another checkpoint; it cannot be combined with --resume")
     if args.resume:
         if args.out is None:
             raise SystemExit("--resume needs --out DIR (the run folder to continue)")
@@ -356,12 +362,34 @@ class Run:
         return self.previous_wall + time.perf_counter() - self.start
 
     # checkpoints
+    @property
+    def chain_wall_time(self) -> float:
+        """Wall time of this run plus that of every warm-start ancestor (s): what the result cost."""
+        return self.wall_time + float((self.config.get("parent") or {}).get("chain_wall_time_s", 0.0))
+
+    def warm_start(self, path: Path) -> None:
+        """``--init-from``: load a checkpoint's networks (actors, critics, targets) and record it as the parent."""
+        checkpoint = load_checkpoint(path)
+        meta = checkpoint.meta
+        if meta.get("algorithm") != self.config["algorithm"]:
+            raise CheckpointError(f"--init-from {path}: a {meta.get('algorithm')!r} checkpoint cannot start a "
+                                  f"{self.config['algorithm']!r} run")
+        self.trainer.load(checkpoint.model, None)
+        world = meta.get("world", {})
+        self.config["parent"] = {
+            "checkpoint": str(checkpoint.path), "method": meta.get("method"),
+            "key": f"N{world.get('robots')}_K{world.get('obstacles')}_{world.get('dynamics')}",
+            "steps": meta.get("steps"), "wall_time_s": meta.get("wall_time_s"),
+            "chain_wall_time_s": float(meta.get("chain_wall_time_s", meta.get("wall_time_s", 0.0)) or 0.0),
+            "files": meta.get("files")}
+
     def meta(self, evaluation: dict[str, Any] | None = None) -> dict[str, Any]:
         t = self.trainer
         return {"method": self.method, "algorithm": self.config["algorithm"], "world": self.train_world.to_dict(),
                 "train_safety": self.config["train_safety"], "inference_safety": self.config["eval_safety"],
                 "algo": t.config.to_dict(), "obs_dim": t.obs_dim, "action_dim": t.action_dim,
                 "command": self.command, "seed": t.config.seed, "wall_time_s": round(self.wall_time, 3),
+                "chain_wall_time_s": round(self.chain_wall_time, 3), "parent": self.config.get("parent"),
                 "steps": t.steps, "updates": t.updates,
                 "evaluation": evaluation, "best_score": None if self.best is None else list(self.best)}
 
@@ -494,7 +522,10 @@ class Run:
         if c["eval_every"] and (self.last_eval is None or self.last_eval.get("step") != self.trainer.steps):
             self.validate()
         self.save("latest", self.last_eval)
-        results: dict[str, Any] = {"steps": self.trainer.steps, "wall_time_s": round(self.wall_time, 1)}
+        results: dict[str, Any] = {"steps": self.trainer.steps, "wall_time_s": round(self.wall_time, 1),
+                                   "chain_wall_time_s": round(self.chain_wall_time, 1)}
+        if c.get("parent"):
+            results["parent"] = c["parent"]
         results["test_latest"] = self.evaluate("test", "latest").summary()
         if (self.out / "best").is_dir():
             best = make_policy(self.method, checkpoint=self.out / "best")
@@ -534,6 +565,12 @@ def main(argv: list[str] | None = None) -> int:
             except (CheckpointError, FileNotFoundError) as error:
                 raise SystemExit(f"--resume: {error}") from None
             run.say(f"resumed {out} at step {run.trainer.steps}")
+        elif args.init_from is not None:
+            try:
+                run.warm_start(args.init_from)
+            except (CheckpointError, FileNotFoundError) as error:
+                raise SystemExit(f"--init-from: {error}") from None
+            run.say(f"warm start from {run.config['parent']['checkpoint']} ({run.config['parent']['key']})")
         run.write_run_files(resumed=args.resume)
         try:
             run.train(None if args.time_limit is None else args.time_limit * 60.0)
