@@ -1,8 +1,9 @@
 """Unlabeled multi-robot navigation: one batched ``World`` behind three facades.
 
 - ``parallel_env(...)``: PettingZoo ``ParallelEnv`` (one agent per robot), ``envs/parallel.py``.
-- ``CentralizedNavEnv`` / ``gymnasium.make("UnlabeledNav-v0")`` (holonomic) and
-  ``"UnlabeledNavUnicycle-v0"`` (unicycle): joint observation and action, ``envs/centralized.py``.
+- ``CentralizedNavEnv`` / ``gymnasium.make(ID)``: joint observation and action, ``envs/centralized.py``;
+  one id per robot model, from its ``gymnasium_id`` (``GYMNASIUM_IDS``: ``"UnlabeledNav-v0"`` holonomic,
+  ``"UnlabeledNavUnicycle-v0"``, ``"UnlabeledNavDoubleIntegrator-v0"``).
 - ``BatchedVecEnv``: Stable-Baselines3 ``VecEnv`` over ``B`` environments of one ``World``,
   ``envs/vec_env.py`` (imported on first use: it pulls in SB3 and torch).
 
@@ -18,6 +19,7 @@ import gymnasium
 
 from envs.centralized import CentralizedNavEnv
 from envs.config import WorldConfig
+from envs.dynamics import DYNAMICS
 from envs.make import make_config
 from envs.parallel import ParallelNavEnv
 from envs.scenario import Scenario
@@ -29,7 +31,8 @@ if TYPE_CHECKING:
 __all__ = ["BatchedVecEnv", "CentralizedNavEnv", "ParallelNavEnv", "Scenario", "World", "WorldConfig",
            "make_config", "parallel_env"]
 
-GYMNASIUM_IDS: dict[str, str] = {"UnlabeledNav-v0": "holonomic", "UnlabeledNavUnicycle-v0": "unicycle"}
+GYMNASIUM_IDS: dict[str, str] = {model.gymnasium_id: name for name, model in sorted(DYNAMICS.items())}
+"""gymnasium id -> dynamics name, one per registered robot model."""
 
 
 def parallel_env(robots: int | None = None, obstacles: int | None = None, dynamics: str | None = None,

@@ -102,7 +102,8 @@ class WorldConfig:
 
         _require(isinstance(self.robots, int) and self.robots >= 1, "robots", f"must be an int >= 1, got {self.robots!r}")
         _require(isinstance(self.obstacles, int) and self.obstacles >= 0, "obstacles", f"must be an int >= 0, got {self.obstacles!r}")
-        _require(self.dynamics in DYNAMICS, "dynamics", f"unknown {self.dynamics!r}; valid: {sorted(DYNAMICS)}")
+        _require(isinstance(self.dynamics, str) and self.dynamics in DYNAMICS, "dynamics",
+                 f"unknown {self.dynamics!r}; valid: {sorted(DYNAMICS)}")
         _require(self.safety in SAFETY_MODES, "safety", f"unknown {self.safety!r}; valid: {list(SAFETY_MODES)}")
         _require(isinstance(self.episode_length, int) and self.episode_length >= 1, "episode_length", "must be an int >= 1")
         positive = ("bound", "robot_radius", "sensing_radius", "dt", "mass", "inertia", "max_force", "max_torque",
@@ -118,6 +119,7 @@ class WorldConfig:
         # entities within it (see envs/velocity_obstacle/ and envs/safety.py).
         _require(2 * self.max_speed * self.dt < self.sensing_radius - self.robot_radius - self.collision_margin,
                  "max_speed", "two robots closing at max_speed could cross the sensing range in one step")
+        DYNAMICS[self.dynamics].check_config(self)
 
     @property
     def contact_distance(self) -> float:

@@ -18,6 +18,12 @@ entities (robot/robot, robot/obstacle, robot/wall) ever come closer than the col
    a static obstacle or wall, cannot conflict. Each round therefore stops at least one more robot, and
    after at most ``N`` rounds no conflict remains: in the worst case all robots hold still.
 4. Non-holonomic robots brake by setting their forward speed to zero; turning in place sweeps no area.
+5. Models of bounded acceleration (the double integrator) can only reach a box of velocities around
+   their current one (``Command.bounds``). A projected velocity is clipped into that box before the
+   check of 3, so the checked velocity is one the robot can realise; the check then covers whatever
+   the clip did. Stopping must be realisable too: such a model accepts only configs whose box always
+   contains 0 (``Dynamics.check_config``: the double integrator needs ``max_force / mass * dt >=
+   max_speed``), so "stopped" in 3 is one step of braking, and the argument holds unchanged.
 
 Noise is added to the force before the projection, so the projected velocity is exactly the one
 integrated: nothing random happens after the check.
@@ -32,6 +38,7 @@ from numba import njit
 
 from envs.collision import Contacts, empty_contacts, env_contacts, swept_contacts
 from envs.config import WorldConfig
+from envs.dynamics.base import clip_to_bounds
 from envs.velocity_obstacle import project_world
 
 
@@ -53,12 +60,13 @@ class SafetyLayer:
 
     def apply(self, positions: np.ndarray, current_velocities: np.ndarray, commanded: np.ndarray,
               direction: np.ndarray | None, obstacle_centres: np.ndarray,
-              obstacle_radii: np.ndarray) -> SafetyResult:
+              obstacle_radii: np.ndarray, bounds: tuple[np.ndarray, np.ndarray] | None = None) -> SafetyResult:
         """Safe velocities ``(B, N, 2)`` from commanded ones.
 
         ``positions``/``current_velocities`` ``(B, N, 2)`` describe the state at the start of the step
         (neighbours' current velocities are the velocity-obstacle apexes); ``direction`` ``(B, N, 2)``
-        restricts non-holonomic robots to one line.
+        restricts non-holonomic robots to one line; ``bounds`` (lower, upper) ``(B, N, 2)`` m/s is the
+        box of velocities a model of bounded acceleration can reach (point 5 of the module docstring).
         """
         c = self.config
         b, n, _ = positions.shape
@@ -70,8 +78,10 @@ class SafetyLayer:
         result = project_world(positions, current_velocities, commanded, direction, obstacle_centres, obstacle_radii,
                                c.robot_radius, c.collision_margin, c.bound, c.sensing_radius, c.velocity_obstacle,
                                c.max_speed, c.safety)
-        velocity, braked, contacts = self.brake_conflicts(positions, result.velocity, obstacle_centres,
-                                                          obstacle_radii)
+        velocity = result.velocity
+        if bounds is not None:  # only projected velocities can leave the box: the command itself is reachable
+            velocity = np.where(result.projected[..., None], clip_to_bounds(velocity, bounds, c.max_speed), velocity)
+        velocity, braked, contacts = self.brake_conflicts(positions, velocity, obstacle_centres, obstacle_radii)
         return SafetyResult(velocity, result.projected, braked, contacts)
 
     def contacts(self, positions: np.ndarray, velocity: np.ndarray, obstacle_centres: np.ndarray,

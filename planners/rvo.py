@@ -12,7 +12,8 @@ seeded from the episode seed). Per step:
    infeasible-LP fallback leaves short on a pair hands the missing share to the other robot);
 3. :func:`emergency_brake`: a robot whose straight-line step would still eat more than half of
    the ORCA buffer toward a robot, obstacle or wall is stopped (a stopped robot approaches nothing);
-4. the shared tracking law (``planners/tracking.py``); the heading turns to the goal heading.
+4. the inverse law of the world's robot model (``world.dynamics.inverse``, see ``planners/tracking.py``);
+   the heading turns to the goal heading.
 
 The method is evaluated with world ``safety="none"``: the planner alone keeps the robots apart. The
 ORCA radius is ``R + delta / 2 + buffer`` (``OrcaConfig.from_world``); the default buffer of 4 mm
@@ -22,7 +23,11 @@ ORCA (no repair, no brake) collided in a few percent of crowded episodes, always
 infeasible program (RVO2 behaves the same); with both, 0 collisions were seen (holonomic and
 unicycle, 3 to 10 robots).
 
-Unicycles (NH-ORCA-like, without enlarging the radius): the robot turns toward the holonomic
+Models of bounded acceleration (the double integrator): the ORCA velocity is first clipped into the
+box the robot can reach this step (``Dynamics.reachable``), so the emergency brake checks the velocity
+the robot will realise (stopping is always reachable, see ``envs/dynamics/double_integrator.py``).
+
+Line-constrained models (unicycles; NH-ORCA-like, without enlarging the radius): the robot turns toward the holonomic
 ORCA velocity; ORCA is then solved again on the segment ``{s h'}`` of the *predicted* new heading
 (the world turns first, then moves along the new heading), so the velocity the robot can realise
 lies in its own ORCA half-planes whenever that segment meets them and ORCA's reciprocal guarantee
@@ -47,7 +52,7 @@ from envs.noise import derive_keys, standard_normal
 from envs.policy import Policy, register_policy
 from planners.assignment import get_assignment
 from planners.orca import OrcaConfig, orca_lines, repair_reciprocity, solve, solve_on_segment
-from planners.tracking import ARRIVE_DISTANCE, holonomic_actions, unicycle_actions, unicycle_turn
+from planners.tracking import ARRIVE_DISTANCE
 
 if TYPE_CHECKING:
     from envs.world import World
@@ -190,23 +195,25 @@ class RVOPolicy(Policy):
         velocity, _ = repair_reciprocity(lines, preferred.reshape(-1, 2), self.orca.max_speed, velocity, infeasible,
                                          self.orca.repair_passes)
         velocity = velocity.reshape(shape)
-        if c.dynamics == "holonomic":
-            velocity, _ = self._brake(world, velocity)
-            return holonomic_actions(c, world.headings, world.angular_velocities, velocity, goals[..., 2])
-        if c.dynamics != "unicycle":
-            raise ValueError(f"rvo: no tracking law for dynamics {c.dynamics!r}")
+        dynamics = world.dynamics
         # Steer along the ORCA velocity (along the preferred one while ORCA holds the robot nearly
-        # still); align to the goal heading once within ARRIVE_DISTANCE of the goal.
+        # still); align to the goal heading once within ARRIVE_DISTANCE of the goal. Models that move
+        # in any direction only turn to the goal heading.
         distance = np.sqrt(np.einsum("bni,bni->bn", goals[..., :2] - world.positions, goals[..., :2] - world.positions))
         slow = np.einsum("bni,bni->bn", velocity, velocity) < (0.1 * self.orca.max_speed) ** 2
         steer = np.where(slow[..., None], preferred, velocity)
-        turn = unicycle_turn(c, world.headings, world.angular_velocities, steer, goals[..., 2],
+        turn = dynamics.turn(world.headings, world.angular_velocities, steer, goals[..., 2],
                              arrived=distance < ARRIVE_DISTANCE)
-        direction = turn[1].reshape(-1, 2)
+        if turn.direction is None:
+            final, _ = self._brake(world, dynamics.reachable(velocity, world.velocities))
+            return dynamics.inverse(world.headings, world.angular_velocities, world.velocities, final, goals[..., 2],
+                                    turn=turn)
+        # Line-constrained models: ORCA again on the segment of the predicted new heading.
+        direction = turn.direction.reshape(-1, 2)
         on_segment, infeasible = solve_on_segment(lines, velocity.reshape(-1, 2), direction, self.orca.max_speed)
         on_segment, _ = repair_reciprocity(lines, velocity.reshape(-1, 2), self.orca.max_speed, on_segment, infeasible,
                                            self.orca.repair_passes, direction)
         on_segment, _ = self._brake(world, on_segment.reshape(shape))
-        speed = np.einsum("bni,bni->bn", on_segment, turn[1])
-        return unicycle_actions(c, world.headings, world.angular_velocities, velocity, goals[..., 2],
-                                forward_speed=speed, turn=turn)
+        speed = np.einsum("bni,bni->bn", on_segment, turn.direction)
+        return dynamics.inverse(world.headings, world.angular_velocities, world.velocities, velocity, goals[..., 2],
+                                turn=turn, forward_speed=speed)

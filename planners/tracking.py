@@ -1,26 +1,11 @@
 """The one tracking law of the classical planners: desired velocity and heading -> world actions.
 
 Every classical planner (RVO/ORCA, GAP, CAPT) decides a desired velocity ``(B, N, 2)`` m/s and a
-desired heading ``(B, N)`` rad and turns them into normalised actions with :func:`track`, which
-picks the law from ``world.config.dynamics``. The laws invert the world's dynamics
-(``envs/dynamics``) exactly, noise aside:
-
-- *holonomic* ``(Fx, Fy, tau)``: the world sets ``v = (F + z) / m * dt``, so ``F = v m / dt`` and the
-  action is ``F / max_force``; the desired velocity is realised in one step up to the actuator noise.
-- *heading* (both models, :func:`heading_torque`): the world integrates ``omega' = clip(omega +
-  (tau + z) / I * dt)``, ``theta' = theta + omega' dt``. The law is a saturated PD law on this
-  discrete double integrator: the target rate is ``sign(e) * min(|e| / dt, omega_brake(|e|),
-  max_angular_speed)`` with ``omega_brake`` the largest rate from which decelerating at
-  ``max_torque / I`` still stops within the error ``e`` (discrete braking curve), and the torque is
-  the one that reaches that rate in one step, clipped to ``max_torque``. It is deadbeat for small
-  errors; from rest it overshoots by at most about 6 mrad (discretisation) and a half turn settles in
-  16 steps (1.6 s) with the default inertia and torque.
-- *unicycle* ``(F_forward, tau)``: the world turns first, then moves along the *new* heading. The
-  law turns toward the desired velocity's direction (toward ``desired_heading`` when the desired
-  motion in one step is below ``arrive_distance``, i.e. at the goal), predicts the new heading from
-  that torque, and commands the forward speed ``s = v . h'`` (the desired velocity projected onto
-  the predicted heading; negative = reverse), or a speed the caller chose on that line
-  (``forward_speed``, e.g. ORCA restricted to the segment ``{s h'}``).
+desired heading ``(B, N)`` rad and turns them into normalised actions with :func:`track`. The law is
+the inverse of the world's own robot model, ``world.dynamics.inverse`` (``envs/dynamics``): each model
+owns it (holonomic: the force that realises the velocity in one step; unicycle: turn toward the
+motion, then the forward speed along the predicted heading; double integrator: the acceleration that
+reaches the velocity in one step), so nothing here depends on which model the world runs.
 
 :class:`TrajectoryTracker` follows time-parameterised piecewise-linear trajectories (GAP, CAPT)
 with these laws; see its docstring for the clock.
@@ -35,104 +20,24 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from envs.dynamics.base import wrap_angle
+from envs.dynamics import ARRIVE_DISTANCE, Turn, clip_speed
 
 if TYPE_CHECKING:
-    from envs.config import WorldConfig
     from envs.world import World
     from planners.trajectory import PiecewiseLinearTrajectory
 
-ARRIVE_DISTANCE = 0.01
-"""m: a unicycle whose desired motion in one step is shorter than this aligns to the desired heading."""
-
-
-def heading_torque(config: "WorldConfig", heading: np.ndarray, angular_velocity: np.ndarray,
-                   target_heading: np.ndarray) -> np.ndarray:
-    """Torque actions in [-1, 1] that steer ``heading`` to ``target_heading`` (rad, same shape)."""
-    error = wrap_angle(np.asarray(target_heading, dtype=np.float64) - heading)
-    magnitude = np.abs(error)
-    acceleration = config.max_torque / config.inertia  # rad/s^2
-    dt = config.dt
-    # Rate w from which braking by acceleration * dt per step turns by about w^2 / (2 a) + w dt / 2 in total.
-    brake = acceleration * (np.sqrt(0.25 * dt * dt + 2.0 * magnitude / acceleration) - 0.5 * dt)
-    rate = np.sign(error) * np.minimum(np.minimum(magnitude / dt, brake), config.max_angular_speed)
-    torque = (rate - angular_velocity) * config.inertia / dt
-    return np.clip(torque / config.max_torque, -1.0, 1.0)
-
-
-def predict_heading(config: "WorldConfig", heading: np.ndarray, angular_velocity: np.ndarray,
-                    torque_action: np.ndarray) -> np.ndarray:
-    """Heading after one step with ``torque_action`` and no noise (the world's rotation law)."""
-    omega = np.clip(angular_velocity + torque_action * config.max_torque / config.inertia * config.dt,
-                    -config.max_angular_speed, config.max_angular_speed)
-    return wrap_angle(heading + omega * config.dt)
-
-
-def holonomic_actions(config: "WorldConfig", heading: np.ndarray, angular_velocity: np.ndarray,
-                      desired_velocity: np.ndarray, desired_heading: np.ndarray) -> np.ndarray:
-    """Actions ``(B, N, 3)``: force realising ``desired_velocity`` in one step, torque toward ``desired_heading``."""
-    force = np.clip(np.asarray(desired_velocity) * (config.mass / config.dt / config.max_force), -1.0, 1.0)
-    torque = heading_torque(config, heading, angular_velocity, desired_heading)
-    return np.concatenate([force, torque[..., None]], axis=-1)
-
-
-def unicycle_turn(config: "WorldConfig", heading: np.ndarray, angular_velocity: np.ndarray,
-                  desired_velocity: np.ndarray, desired_heading: np.ndarray,
-                  arrive_distance: float = ARRIVE_DISTANCE, arrived: np.ndarray | None = None
-                  ) -> tuple[np.ndarray, np.ndarray]:
-    """The unicycle's torque actions ``(B, N)`` and its predicted new unit heading ``(B, N, 2)``.
-
-    Target heading: the direction of ``desired_velocity`` unless ``|desired_velocity| dt <
-    arrive_distance`` (or, when given, where ``arrived`` ``(B, N)`` is True), then ``desired_heading``.
-    """
-    desired_velocity = np.asarray(desired_velocity, dtype=np.float64)
-    speed = np.sqrt(desired_velocity[..., 0] ** 2 + desired_velocity[..., 1] ** 2)
-    moving = speed * config.dt >= arrive_distance if arrived is None else ~np.asarray(arrived, dtype=bool)
-    target = np.where(moving, np.arctan2(desired_velocity[..., 1], desired_velocity[..., 0]), desired_heading)
-    torque = heading_torque(config, heading, angular_velocity, target)
-    new_heading = predict_heading(config, heading, angular_velocity, torque)
-    return torque, np.stack([np.cos(new_heading), np.sin(new_heading)], axis=-1)
-
-
-def unicycle_actions(config: "WorldConfig", heading: np.ndarray, angular_velocity: np.ndarray,
-                     desired_velocity: np.ndarray, desired_heading: np.ndarray,
-                     forward_speed: np.ndarray | None = None, turn: tuple[np.ndarray, np.ndarray] | None = None,
-                     arrive_distance: float = ARRIVE_DISTANCE) -> np.ndarray:
-    """Actions ``(B, N, 2)``: forward force and torque (see the module docstring).
-
-    ``forward_speed`` ``(B, N)`` m/s overrides the projection; ``turn`` reuses a
-    :func:`unicycle_turn` result computed by the caller.
-    """
-    if turn is None:
-        turn = unicycle_turn(config, heading, angular_velocity, desired_velocity, desired_heading, arrive_distance)
-    torque, direction = turn
-    if forward_speed is None:
-        forward_speed = np.einsum("...i,...i->...", np.asarray(desired_velocity, dtype=np.float64), direction)
-    forward_speed = np.clip(forward_speed, -config.max_speed, config.max_speed)
-    force = np.clip(forward_speed * (config.mass / config.dt / config.max_force), -1.0, 1.0)
-    return np.stack([force, torque], axis=-1)
+__all__ = ["ARRIVE_DISTANCE", "TrackerConfig", "TrajectoryTracker", "clip_speed", "track"]
 
 
 def track(world: "World", desired_velocity: np.ndarray, desired_heading: np.ndarray,
           forward_speed: np.ndarray | None = None) -> np.ndarray:
     """World actions ``(B, N, action_dim)`` for desired velocities ``(B, N, 2)`` and headings ``(B, N)``.
 
-    The law follows ``world.config.dynamics`` ("holonomic" or "unicycle"); ``forward_speed`` is
-    only used by the unicycle law.
+    The law is ``world.dynamics.inverse``; ``forward_speed`` ``(B, N)`` m/s is only used by models
+    restricted to a line of motion (the speed along it).
     """
-    config = world.config
-    if config.dynamics == "holonomic":
-        return holonomic_actions(config, world.headings, world.angular_velocities, desired_velocity, desired_heading)
-    if config.dynamics == "unicycle":
-        return unicycle_actions(config, world.headings, world.angular_velocities, desired_velocity, desired_heading,
-                                forward_speed)
-    raise ValueError(f"no tracking law for dynamics {config.dynamics!r}")
-
-
-def clip_speed(velocity: np.ndarray, max_speed: float) -> np.ndarray:
-    """Velocities ``(..., 2)`` scaled down to at most ``max_speed``."""
-    speed = np.sqrt(velocity[..., 0] ** 2 + velocity[..., 1] ** 2)
-    return velocity * np.minimum(1.0, max_speed / np.maximum(speed, 1e-300))[..., None]
+    return world.dynamics.inverse(world.headings, world.angular_velocities, world.velocities, desired_velocity,
+                                  desired_heading, forward_speed=forward_speed)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -144,7 +49,8 @@ class TrackerConfig:
     """Settings of :class:`TrajectoryTracker`."""
 
     align_tolerance: float = 0.05
-    """rad: a unicycle only moves along a segment when its predicted heading is within this of the motion."""
+    """rad: a line-constrained robot (unicycle) only moves along a segment when its predicted heading is within
+    this of the motion."""
     time_epsilon: float = 1e-9
     """s: breakpoints closer than this to the clock count as reached."""
 
@@ -162,7 +68,8 @@ class TrajectoryTracker:
     feedback ``(p_plan(tau') - p) / dt`` (feed-forward of the plan plus correction of the last
     step's noise), clipped to ``max_speed``; plan speeds should leave room for the correction.
 
-    Unicycles rotate, then move: while any robot of a world that moves during the next interval is
+    Models restricted to their heading line (``Dynamics.omnidirectional`` False: unicycles) rotate,
+    then move: while any robot of a world that moves during the next interval is
     not aligned with its motion (``align_tolerance``), that world's clock pauses, every robot holds
     its planned position and turns toward its next motion (waiting robots pre-rotate, finished
     robots align to their goal heading). Pausing all robots of a world together preserves the plan
@@ -245,14 +152,14 @@ class TrajectoryTracker:
     def act(self, world: "World") -> np.ndarray:
         """Actions ``(B, N, action_dim)`` for this step; advances the plan clocks."""
         c = self.world_config
+        dynamics = world.dynamics
         later = np.where(self.has_plan, self._next_clock(), self.clock)
-        if c.dynamics == "holonomic":
+        if dynamics.omnidirectional:
             target = self.positions_at(later)
             velocity = clip_speed((target - world.positions) / c.dt, c.max_speed)
             self.clock = later
-            return holonomic_actions(c, world.headings, world.angular_velocities, velocity, self.final_headings)
-        if c.dynamics != "unicycle":
-            raise ValueError(f"no tracking law for dynamics {c.dynamics!r}")
+            return dynamics.inverse(world.headings, world.angular_velocities, world.velocities, velocity,
+                                    self.final_headings)
         direction, moving = self._motion_direction(self.clock, later)
         # Moving robots steer along their planned motion, biased (by at most half the alignment
         # tolerance) toward the planned position to remove lateral error; the others turn toward
@@ -265,8 +172,8 @@ class TrajectoryTracker:
         steer = np.where(moving, np.arctan2(direction[..., 1], direction[..., 0]) + bias,
                          self._upcoming_heading(self.final_headings))
         steer = np.where(self.has_plan[:, None], steer, world.headings)
-        torque = heading_torque(c, world.headings, world.angular_velocities, steer)
-        new_heading = predict_heading(c, world.headings, world.angular_velocities, torque)
+        torque = dynamics.heading_torque(world.headings, world.angular_velocities, steer)
+        new_heading = dynamics.predict_heading(world.headings, world.angular_velocities, torque)
         heading_vector = np.stack([np.cos(new_heading), np.sin(new_heading)], axis=-1)
         misaligned = moving & (np.einsum("bni,bni->bn", heading_vector, direction)
                                < math.cos(self.config.align_tolerance))
@@ -276,5 +183,5 @@ class TrajectoryTracker:
         velocity = clip_speed((target - world.positions) / c.dt, c.max_speed)
         speed = np.einsum("bni,bni->bn", velocity, heading_vector)
         self.clock = later
-        return unicycle_actions(c, world.headings, world.angular_velocities, velocity, self.final_headings,
-                                forward_speed=speed, turn=(torque, heading_vector))
+        return dynamics.inverse(world.headings, world.angular_velocities, world.velocities, velocity,
+                                self.final_headings, turn=Turn(torque, heading_vector), forward_speed=speed)

@@ -96,7 +96,7 @@ def test_capt_policy_tracks_synchronized_lines_in_obstacle_free_worlds() -> None
     from tests.test_rvo import make_world, run_episodes
     from toolkit.policy import make_policy
 
-    for dynamics in ("holonomic", "unicycle"):
+    for dynamics in ("holonomic", "unicycle", "double_integrator"):
         world = make_world(24, seed=21, robots=3, obstacles=0, dynamics=dynamics)
         policy = make_policy("capt")
         assert isinstance(policy, CaptPolicy) and policy.safety == "none"

@@ -16,8 +16,9 @@ from stable_baselines3.common.monitor import Monitor
 
 import envs
 from envs import BatchedVecEnv, CentralizedNavEnv, Scenario, WorldConfig, make_config, parallel_env
+from envs.dynamics import DYNAMICS as MODELS
 
-DYNAMICS = ["holonomic", "unicycle"]
+DYNAMICS = sorted(MODELS)  # every registered robot model
 # Three robots, three obstacles, all valid for the default config (R = 0.05, obstacle radius 0.12).
 SCENARIO = {"starts": [[-0.6, -0.6], [0.0, -0.6], [0.6, -0.6]],
             "goals": [[-0.6, 0.6, 0.0], [0.0, 0.6, 1.0], [0.6, 0.6, -1.0]],
@@ -91,7 +92,13 @@ def test_parallel_env_rejects_bad_actions_clearly() -> None:
 
 
 # --- gymnasium / SB3 checkers ----------------------------------------------------------------------
-@pytest.mark.parametrize("env_id,dynamics", [("UnlabeledNav-v0", "holonomic"), ("UnlabeledNavUnicycle-v0", "unicycle")])
+def test_gymnasium_ids_come_from_the_dynamics_registry() -> None:
+    assert envs.GYMNASIUM_IDS == {model.gymnasium_id: name for name, model in MODELS.items()}
+    assert {"UnlabeledNav-v0": "holonomic", "UnlabeledNavUnicycle-v0": "unicycle"}.items() <= envs.GYMNASIUM_IDS.items()
+    assert all(env_id in gymnasium.registry for env_id in envs.GYMNASIUM_IDS)
+
+
+@pytest.mark.parametrize("env_id,dynamics", sorted(envs.GYMNASIUM_IDS.items()))
 def test_registered_ids_pass_gymnasium_and_sb3_checkers(env_id: str, dynamics: str) -> None:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -100,7 +107,7 @@ def test_registered_ids_pass_gymnasium_and_sb3_checkers(env_id: str, dynamics: s
         sb3_check_env(env.unwrapped)
     assert [str(w.message) for w in caught] == []
     assert env.spec.max_episode_steps is None and env.unwrapped.world.config.dynamics == dynamics
-    action_dim = 3 if dynamics == "holonomic" else 2
+    action_dim = MODELS[dynamics].action_dim
     assert env.action_space.shape == (3 * action_dim,) and env.observation_space.dtype == np.float32
 
 

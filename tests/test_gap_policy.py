@@ -54,6 +54,15 @@ def test_unicycle_episodes_rotate_then_move_without_collisions() -> None:
     assert outcome["success"].all()
 
 
+def test_double_integrator_episodes_are_collision_free_and_succeed() -> None:
+    world = make_world(24, seed=15, robots=5, obstacles=4, dynamics="double_integrator")
+    policy = make_policy("gap")
+    outcome = run_episodes(world, policy, np.arange(24), audit_envs=6)
+    assert policy.failures() == [None] * 24
+    assert outcome["collisions"].sum() == 0 and outcome["audited"] == 0
+    assert outcome["success"].all()
+
+
 def enclosed_goal() -> Scenario:
     ring = 0.5 + 0.25 * np.column_stack([np.cos(np.arange(8) * np.pi / 4), np.sin(np.arange(8) * np.pi / 4)])
     return Scenario.from_dict({"starts": [[-0.5, -0.5], [-0.5, 0.5]], "goals": [[0.5, 0.5, 0.0], [0.0, -0.6, 0.0]],

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from envs.config import WorldConfig
+from envs.dynamics import make_dynamics
 from envs.scenario import Scenario
 from envs.world import World
 from planners.rvo import RVOPolicy, emergency_brake
-from planners.tracking import heading_torque, predict_heading
 from tests.audit import SweptAudit
 from toolkit.policy import make_policy
 
@@ -77,6 +77,14 @@ def test_unicycle_episodes_are_collision_free_and_succeed() -> None:
     assert outcome["success"].mean() >= 0.95
 
 
+def test_double_integrator_episodes_are_collision_free_and_succeed() -> None:
+    for robots, obstacles in ((3, 3), (8, 4)):
+        world = make_world(32, seed=5, robots=robots, obstacles=obstacles, dynamics="double_integrator")
+        outcome = run_episodes(world, make_policy("rvo"), np.arange(32), audit_envs=6)
+        assert outcome["collisions"].sum() == 0 and outcome["audited"] == 0
+        assert outcome["success"].mean() >= 0.95
+
+
 def test_same_seeds_same_actions() -> None:
     first = run_episodes(make_world(6, seed=4), make_policy("rvo"), np.arange(6) + 10)
     second = run_episodes(make_world(6, seed=4), make_policy("rvo"), np.arange(6) + 10)
@@ -133,13 +141,14 @@ def test_emergency_brake_stops_only_approaching_robots() -> None:
 
 def test_heading_law_settles_within_the_torque_limit() -> None:
     config = WorldConfig()
+    model = make_dynamics(config)
     heading, omega = np.array([0.0, 0.0]), np.array([0.0, 2.0])
     target = np.array([2.5, -1.0])
     errors = []
     for _ in range(40):
-        torque = heading_torque(config, heading, omega, target)
+        torque = model.heading_torque(heading, omega, target)
         assert np.all(np.abs(torque) <= 1.0)
-        new_heading = predict_heading(config, heading, omega, torque)
+        new_heading = model.predict_heading(heading, omega, torque)
         omega = np.clip(omega + torque * config.max_torque / config.inertia * config.dt, -config.max_angular_speed,
                         config.max_angular_speed)
         heading = new_heading

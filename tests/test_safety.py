@@ -27,7 +27,7 @@ def adversarial_actions(world: World, rng: np.random.Generator) -> np.ndarray:
     nearest = np.take_along_axis(diff, dist.argmin(axis=2)[..., None, None], axis=2)[:, :, 0]
     direction = nearest / np.maximum(np.linalg.norm(nearest, axis=-1, keepdims=True), 1e-9)
     direction += 0.3 * rng.standard_normal(direction.shape)
-    if world.config.dynamics == "holonomic":
+    if world.dynamics.omnidirectional:  # force (holonomic) or acceleration (double integrator) toward it
         return np.concatenate([direction, rng.uniform(-1, 1, pos.shape[:2] + (1,))], axis=-1)
     heading = np.stack([np.cos(world.headings), np.sin(world.headings)], axis=-1)
     cross = heading[..., 0] * direction[..., 1] - heading[..., 1] * direction[..., 0]
