@@ -83,6 +83,7 @@ class BatchedVecEnv(VecEnv):
             raise RuntimeError("step_wait() called without step_async()")
         result = self.world.step(self._actions)
         self._actions = None
+        rewards = self.training_rewards(result)
         self._episode_returns += result.rewards
         self._episode_lengths += 1
         dones = result.terminated | result.truncated
@@ -103,7 +104,13 @@ class BatchedVecEnv(VecEnv):
             observations[finished] = self._joint(self.world.reset(env_ids=finished))[finished]
             self._episode_returns[finished] = 0.0
             self._episode_lengths[finished] = 0
-        return observations, result.rewards.astype(np.float32), dones, infos
+        return observations, rewards.astype(np.float32), dones, infos
+
+    def training_rewards(self, result: Any) -> np.ndarray:
+        """The rewards ``(B,)`` that ``step_wait`` returns for ``result`` (a ``StepResult``), computed before the
+        finished environments are reset: the world's team reward. Subclasses add training signals here (the
+        world still holds the step's final states)."""
+        return result.rewards
 
     def close(self) -> None:
         """Nothing to release."""

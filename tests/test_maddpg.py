@@ -377,3 +377,26 @@ def test_warm_start_loads_a_smaller_teams_checkpoint_and_records_the_chain(tmp_p
     with pytest.raises(SystemExit, match="init-from"):  # an MLP checkpoint cannot start a set-network run
         train.main(["marl-rvo-assigned", "--robots", "4", "--init-from", str(tmp_path / "n3" / "latest"),
                     "--out", str(tmp_path / "bad"), *TINY_CLI])
+
+
+def test_cppo_trains_on_the_same_world_and_team_reward_as_marl_rvo() -> None:
+    from toolkit.cppo import CPPOConfig, SignalVecEnv
+    from toolkit.train import load_config, world_configs
+
+    marl, cppo = load_config("marl-rvo"), load_config("cppo")
+    assert world_configs(marl)[0] == world_configs(cppo)[0]  # the same training world (reward weights, sigmoid c)
+    maddpg_signal = MADDPGConfig.from_dict(marl["algo"]).training_signal
+    assert CPPOConfig.from_dict(cppo["algo"]).training_signal == maddpg_signal
+    # SignalVecEnv's rewards are the signal's rewards of the step's final states (before the auto-reset)
+    world_config = world_configs(cppo)[0]
+    env = SignalVecEnv(maddpg_signal, num_envs=4, config=world_config)
+    env.seed(3)
+    env.reset()
+    twin = World(world_config, num_envs=4)
+    twin.reset(scenarios=env.world.scenario(), noise_keys=env.world.noise_keys)
+    actions = np.random.default_rng(1).uniform(-1, 1, (4, 3 * env.world.action_dim))
+    before = maddpg_signal.before(twin)
+    result = twin.step(actions.reshape(4, 3, -1))
+    _, rewards, _, _ = env.step(actions)
+    assert np.allclose(rewards, maddpg_signal.rewards(twin, result.rewards, result.terminated, before), atol=1e-5)
+    assert not np.allclose(rewards, result.rewards, atol=1e-3)  # the signal is really there

@@ -20,7 +20,9 @@ import numpy as np
 import torch
 
 from envs.config import WorldConfig
+from envs.vec_env import BatchedVecEnv
 from toolkit.dataclass_io import DictConfig
+from toolkit.rewards import TrainingSignal
 
 ACTIVATIONS = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}
 
@@ -50,8 +52,17 @@ class CPPOConfig(DictConfig):
     num_envs: int = 32
     torch_threads: int = 1
     seed: int = 0
+    # training signal added to the world's team reward (toolkit/rewards.py), the same keys as MADDPG's
+    reward_signal: str = "nearest"
+    shaping_weight: float = 0.0
+    dense_weight: float = 0.0
+    shaping_precision: float = 0.0
 
     def __post_init__(self) -> None:
+        self.training_signal  # validates reward_signal
+        for name in ("shaping_weight", "dense_weight", "shaping_precision"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"activation: unknown {self.activation!r}; valid: {sorted(ACTIVATIONS)}")
         for name in ("n_steps", "batch_size", "n_epochs", "num_envs", "torch_threads"):
@@ -61,6 +72,12 @@ class CPPOConfig(DictConfig):
         if not self.net_arch or not all(isinstance(h, int) and h > 0 for h in self.net_arch):
             raise ValueError(f"net_arch: expected a list of positive ints, got {self.net_arch!r}")
 
+
+    @property
+    def training_signal(self) -> TrainingSignal:
+        """One team reward (C-PPO is centralized), so only the team terms: no per-robot split."""
+        return TrainingSignal(self.reward_signal, self.shaping_weight, self.dense_weight, self.shaping_precision,
+                              False, self.gamma)
 
     def policy_kwargs(self) -> dict[str, Any]:
         return {"net_arch": {"pi": list(self.net_arch), "vf": list(self.net_arch)},
@@ -84,6 +101,22 @@ def build_policy(obs_size: int, action_size: int, config: CPPOConfig | Mapping[s
     return ActorCriticPolicy(observation_space, action_space, lambda _: config.learning_rate, **config.policy_kwargs())
 
 
+class SignalVecEnv(BatchedVecEnv):
+    """``BatchedVecEnv`` whose rewards carry a ``TrainingSignal`` (shaping / dense terms of ``toolkit/rewards.py``)."""
+
+    def __init__(self, signal: TrainingSignal, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self.signal = signal
+        self._before: np.ndarray | None = None
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._before = self.signal.before(self.world)
+        super().step_async(actions)
+
+    def training_rewards(self, result: Any) -> np.ndarray:
+        return self.signal.rewards(self.world, result.rewards, result.terminated, self._before)
+
+
 class CPPOTrainer:
     """SB3 PPO on ``BatchedVecEnv``, a ``toolkit.train.Trainer``.
 
@@ -94,11 +127,9 @@ class CPPOTrainer:
     def __init__(self, config: CPPOConfig, world_config: WorldConfig) -> None:
         from stable_baselines3 import PPO
 
-        from envs.vec_env import BatchedVecEnv
-
         self.config, self.world_config = config, world_config
         torch.set_num_threads(config.torch_threads)
-        self.env = BatchedVecEnv(num_envs=config.num_envs, config=world_config)
+        self.env = SignalVecEnv(config.training_signal, num_envs=config.num_envs, config=world_config)
         self.model = PPO("MlpPolicy", self.env, policy_kwargs=config.policy_kwargs(), seed=config.seed,
                          device="cpu", verbose=0, **config.ppo_kwargs())
         self.robots, self.obs_dim, self.action_dim = world_config.robots, self.env.world.obs_dim, self.env.world.action_dim

@@ -1,6 +1,7 @@
 # C-PPO: one centralized SB3 PPO controller ("MlpPolicy", CPU) on BatchedVecEnv, trained with the
 # shifted-sigmoid velocity-obstacle projection (safety "sigmoid"), evaluated with the min projection.
-# The paper reports that it does not converge to an acceptable covering policy.
+# The paper reports that it does not converge to an acceptable covering policy. Trained with the same world,
+# team reward and assignment-free training signal as marl-rvo.
 method: cppo
 algorithm: ppo
 train_safety: sigmoid
@@ -13,10 +14,14 @@ test_episodes: 500
 test_seed: 10000
 checkpoint_every: 200000
 log_every: 20000
-world:
+world:                      # the same training world and team reward as marl-rvo.yaml (like with like)
   robots: 3
   obstacles: 3
   dynamics: holonomic
+  velocity_obstacle:
+    sigmoid_sharpness: 1000.0
+  reward:
+    sparse: true
 algo:                       # CPPOConfig (toolkit/cppo.py), SB3 PPO names
   learning_rate: 3.0e-4
   n_steps: 256
@@ -36,3 +41,7 @@ algo:                       # CPPOConfig (toolkit/cppo.py), SB3 PPO names
   ortho_init: true
   num_envs: 32
   torch_threads: 1
+  reward_signal: nearest    # marl-rvo's assignment-free training signal (toolkit/rewards.py)
+  shaping_weight: 1.0
+  dense_weight: 1.0
+  shaping_precision: 1.0
