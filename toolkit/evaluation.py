@@ -18,13 +18,13 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
 from envs.config import WorldConfig
 from envs.scenario import Scenario, sample_scenarios
-from envs.world import World, episode_keys
+from envs.world import StepResult, World, episode_keys
 from toolkit.policy import Policy
 
 EVAL_SEED = 10_000
@@ -81,10 +81,13 @@ def evaluation_scenarios(config: WorldConfig, seeds: np.ndarray) -> Scenario:
 
 def evaluate(policy: Policy, config: WorldConfig, episodes: int = 500, seed: int = EVAL_SEED,
              num_envs: int | None = None, safety: str | None = None, first_episode: int = 0,
-             scenarios: Scenario | None = None) -> EvaluationResult:
+             scenarios: Scenario | None = None,
+             observer: Callable[[World, StepResult], None] | None = None) -> EvaluationResult:
     """Run episodes ``first_episode .. first_episode + episodes - 1`` of the evaluation ``seed``
     (episode ``i`` uses scenario seed ``seed + i``, or ``scenarios[i - first_episode]`` when given: one
-    scenario per episode), at most ``num_envs`` (default 250) at once."""
+    scenario per episode), at most ``num_envs`` (default 250) at once. ``observer(world, step_result)``, if
+    given, is called after every world step (e.g. to record what the safety layer did); it must not change
+    the world."""
     if episodes < 1:
         raise ValueError(f"episodes: must be >= 1, got {episodes}")
     if first_episode < 0:
@@ -103,7 +106,7 @@ def evaluate(policy: Policy, config: WorldConfig, episodes: int = 500, seed: int
         if world is None or world.num_envs != ids.size:
             world = World(config, num_envs=ids.size)
         batch_scenarios = evaluation_scenarios(config, all_seeds[ids]) if scenarios is None else scenarios[ids]
-        parts.append(_run_batch(policy, world, all_seeds[ids], keys[ids], batch_scenarios))
+        parts.append(_run_batch(policy, world, all_seeds[ids], keys[ids], batch_scenarios, observer))
     merged: dict[str, Any] = {name: np.concatenate([p[name] for p in parts]) for name in parts[0]
                               if name not in ("failures", "step_time_s")}
     return EvaluationResult(seeds=all_seeds, failures=[f for p in parts for f in p["failures"]],
@@ -122,7 +125,7 @@ def merge_results(results: list[EvaluationResult]) -> EvaluationResult:
 
 
 def _run_batch(policy: Policy, world: World, seeds: np.ndarray, keys: np.ndarray,
-               scenarios: Scenario) -> dict[str, Any]:
+               scenarios: Scenario, observer: Callable[[World, StepResult], None] | None = None) -> dict[str, Any]:
     c = world.config
     b = world.num_envs
     world.reset(scenarios=scenarios, noise_keys=keys)
@@ -144,6 +147,8 @@ def _run_batch(policy: Policy, world: World, seeds: np.ndarray, keys: np.ndarray
         actions = policy.act(world)
         step_time_s += time.perf_counter() - tic
         result = world.step(actions)
+        if observer is not None:
+            observer(world, result)
         projections[active] += result.projected[active].sum(axis=1)
         brakes[active] += result.braked[active].sum(axis=1)
         path_length[active] += np.linalg.norm(world.positions - before, axis=-1).sum(axis=1)[active]
