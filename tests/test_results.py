@@ -47,16 +47,23 @@ SKIP = {"cppo": "cppo: no checkpoint at ...; train one with:\n  python -m toolki
         "capt": "CAPT is not applicable: the workspace has 3 obstacles"}
 
 
+def skipped_rest(methods: dict) -> dict:
+    """``SKIP`` plus a skip reason for every other default method: a complete comparison file."""
+    from toolkit.methods import default_compare_methods
+
+    return {**{m: "not applicable" for m in default_compare_methods() if m not in methods and m not in SKIP}, **SKIP}
+
+
 @pytest.fixture
 def tree(tmp_path: Path) -> Path:
     """results/ with N3_K3 and N4_K3 compare files and an RVO/GAP-only baseline for N5_K3."""
     results = tmp_path / "results"
     write(results / "compare" / "N3_K3_holonomic.json", report(3, 3, {
         "marl": record(0.9, ttg=2.0, collisions=37, collision_episodes=30), "marl-rvo": record(0.95, ttg=2.9),
-        "rvo": record(1.0, ttg=2.7), "gap": record(1.0, ttg=3.0)}, SKIP))
+        "rvo": record(1.0, ttg=2.7), "gap": record(1.0, ttg=3.0)}, skipped_rest({"marl", "marl-rvo", "rvo", "gap"})))
     write(results / "compare" / "N4_K3_holonomic.json", report(4, 3, {
         "marl": record(0.7, ttg=3.5, collisions=120, collision_episodes=90), "marl-rvo": record(0.5, ttg=3.1),
-        "rvo": record(1.0, ttg=2.7), "gap": record(1.0, ttg=3.0)}, SKIP))
+        "rvo": record(1.0, ttg=2.7), "gap": record(1.0, ttg=3.0)}, skipped_rest({"marl", "marl-rvo", "rvo", "gap"})))
     write(results / "baselines" / "rvo_gap_N5_K3.json",
           report(5, 3, {"rvo": record(1.0, ttg=2.9, per_episode=False), "gap": record(1.0, ttg=3.2, per_episode=False)}))
     (tmp_path / "checkpoints").mkdir()
@@ -214,7 +221,7 @@ def test_run_writes_missing_comparisons_through_the_compare_api(tree: Path, monk
 
 def test_repository_results_render(tmp_path: Path) -> None:
     root = Path(__file__).resolve().parents[1]
-    notes = root / "evaluate" / "results_notes.md"
+    notes = root / "docs" / "results_notes.md"
     assert "TODO" not in notes.read_text().upper()
     text = res.render(res.load_results(root / "results", root / "checkpoints"), root / "docs" / "figures",
                       tmp_path / "RESULTS.md", notes, "2000-01-01")
@@ -222,38 +229,57 @@ def test_repository_results_render(tmp_path: Path) -> None:
     assert notes.read_text().rstrip("\n") in text
 
 
-def test_figures_option_calls_each_main_and_skips_missing_modules(tree: Path, monkeypatch) -> None:
+def test_figures_option_calls_each_figure_module_with_the_arguments_it_declares(tree: Path, monkeypatch) -> None:
     import importlib.machinery
     import sys
     import types
+
+    from evaluate.figures import time_to_goal, training_curves, training_time
+    from evaluate.figures.common import MissingInputs
+    from evaluate.results import figures as figures_module
 
     seen = []
     fake = types.ModuleType("evaluate.figures.fake_figure")
     fake.__spec__ = importlib.machinery.ModuleSpec("evaluate.figures.fake_figure", None)
     fake.main = lambda argv: seen.append(argv)
-    monkeypatch.setitem(sys.modules, "evaluate.figures.fake_figure", fake)
-    monkeypatch.setattr(res, "FIGURE_MODULES", ("fake_figure", "not_written_yet"))
+    needy = types.ModuleType("evaluate.figures.needy_figure")
+    needy.main = lambda argv: seen.append(argv)
+    needy.document_argv = lambda results_dir: (_ for _ in ()).throw(MissingInputs("needs results/nothing.json"))
+    helper = types.ModuleType("evaluate.figures.helper")  # no main(): not a figure
+    for module in (fake, needy, helper):
+        monkeypatch.setitem(sys.modules, module.__name__, module)
+    monkeypatch.setattr(figures_module, "figure_modules", lambda: ["fake_figure", "helper", "needy_figure"])
     figures = tree / "figs"
     assert res.draw_figures(figures, tree / "results") == [
-        "evaluate.figures.fake_figure: drawn", "evaluate.figures.not_written_yet: skipped (module missing)"]
+        "evaluate.figures.fake_figure: drawn", "evaluate.figures.needy_figure: skipped (needs results/nothing.json)"]
     assert seen == [["--out", str(figures)]]
     # time_to_goal reads the comparison files that carry per-episode outcomes instead of running its own.
-    argv, _ = res.figure_argv("time_to_goal", figures, tree / "results")
-    assert argv == ["--inputs", str(tree / "results" / "compare" / "N3_K3_holonomic.json"), "--out", str(figures),
-                    "--no-progress"]
-    (tree / "results" / "compare" / "N3_K3_holonomic.json").unlink()
-    argv, why = res.figure_argv("time_to_goal", figures, tree / "results")
-    assert argv is None and "--run" in why
+    compare_file = tree / "results" / "compare" / "N3_K3_holonomic.json"
+    assert time_to_goal.document_argv(tree / "results") == ["--inputs", str(compare_file), "--no-progress"]
+    assert res.figure_argv(time_to_goal, figures, tree / "results")[-2:] == ["--out", str(figures)]
+    compare_file.unlink()
+    with pytest.raises(MissingInputs, match="--run"):
+        time_to_goal.document_argv(tree / "results")
     # the training figures read the committed run records, the curves cut at the shared budget
-    argv, why = res.figure_argv("training_curves", figures, tree / "results")
-    assert argv is None and "training" in why
+    with pytest.raises(MissingInputs, match="training"):
+        training_curves.document_argv(tree / "results")
     record_dir = tree / "results" / "training" / "marl-rvo_N3_K3_holonomic_s0"
     record_dir.mkdir(parents=True)
     (record_dir / "evaluations.csv").write_text("step\n")
-    argv, _ = res.figure_argv("training_curves", figures, tree / "results")
-    assert argv[:4] == ["--runs", str(tree / "results" / "training" / "*"), "--max-steps", str(res.CURVE_STEPS)]
-    argv, _ = res.figure_argv("training_time", figures, tree / "results")
-    assert argv[:2] == ["--runs", str(tree / "results" / "training" / "*_K3_holonomic_s0")]
+    assert training_curves.document_argv(tree / "results") == [
+        "--runs", str(tree / "results" / "training" / "*"), "--max-steps", str(training_curves.CURVE_STEPS)]
+    assert training_time.document_argv(tree / "results") == [
+        "--runs", str(tree / "results" / "training" / "*_K3_holonomic_s0")]
+
+
+def test_every_figure_module_is_found() -> None:
+    from evaluate.results import figures as figures_module
+
+    names = figures_module.figure_modules()
+    assert {"time_to_goal", "training_curves", "training_time", "trajectories", "velocity_obstacle"} <= set(names)
+    commands = figures_module.figure_commands(Path("docs/figures"), Path(__file__).resolve().parents[1] / "results")
+    assert any(c.startswith("python -m evaluate.figures.training_curves --runs ") for c in commands)
+    assert not any("evaluate.figures.runs" in c or "evaluate.figures.common" in c for c in commands)
 
 
 def test_times_are_compared_on_the_episodes_both_methods_solved(tree: Path) -> None:

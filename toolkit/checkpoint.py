@@ -73,6 +73,30 @@ def versions() -> dict[str, str]:
     return out
 
 
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo``), or ``"unknown"`` where the system does not say."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def machine_info() -> dict[str, str]:
+    """The machine a result was measured on: CPU model, logical cores, Python and the numeric libraries."""
+    from importlib import metadata
+
+    info = {"cpu": cpu_model(), "cores": str(os.cpu_count()), "python": platform.python_version()}
+    for package in ("torch", "numba", "stable-baselines3", "numpy"):
+        try:
+            info[package] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            info[package] = "not installed"
+    return info
+
+
 # --- atomic writes ---------------------------------------------------------------------------------
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` atomically: temp file in the same directory, fsync, ``os.replace``."""

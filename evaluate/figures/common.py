@@ -24,3 +24,7 @@ def save_figure(figure: plt.Figure, path: Path) -> Path:
     figure.savefig(path, dpi=150)
     plt.close(figure)
     return path
+
+
+class MissingInputs(Exception):
+    """The result files a figure is drawn from are absent (the message says which, and what makes them)."""

@@ -20,8 +20,10 @@ import numpy as np
 import yaml
 
 from envs.config import WorldConfig
+from evaluate.figures.common import MissingInputs
 
 Structure = tuple[int, int, str]  # (robots, obstacles, dynamics)
+COMMITTED_RUNS = "results/training/*"  # the committed run records: the training figures' default --runs
 REQUIRED_COLUMNS: tuple[str, ...] = ("step", "wall_time_s", "split", "checkpoint", "success_rate", "mean_return")
 
 
@@ -156,3 +158,11 @@ def mean_std(curves: Sequence[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarra
         values[row, inside] = np.interp(steps[inside], s, v)
     count = np.isfinite(values).sum(axis=0)
     return steps, np.nanmean(values, axis=0), np.nanstd(values, axis=0), count
+
+
+def training_records(results_dir: Path) -> Path:
+    """``results_dir/training``, the committed run records (``MissingInputs`` when it holds none)."""
+    folder = Path(results_dir) / "training"
+    if not any(folder.glob("*/evaluations.csv")):
+        raise MissingInputs(f"needs run records in {folder}/<run>/ (config.yaml, evaluations.csv)")
+    return folder

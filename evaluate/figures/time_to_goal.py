@@ -28,7 +28,7 @@ from matplotlib.patches import Patch
 from envs.config import WorldConfig
 from envs.dynamics import DYNAMICS
 from evaluate.compare import DEFAULT_METHODS, compare
-from evaluate.figures.common import method_color, plt, save_figure
+from evaluate.figures.common import MissingInputs, method_color, plt, save_figure
 from toolkit.evaluation import EVAL_SEED
 from toolkit.methods import ConfigKey, ordered
 from toolkit.policy import available_policies
@@ -52,6 +52,22 @@ def load_report(path: Path) -> dict[str, Any]:
             or not isinstance(report.get("methods"), dict):
         raise ValueError(f"{path}: not a report of python -m evaluate.compare --json (no methods or config.world)")
     return report
+
+
+def document_argv(results_dir: Path) -> list[str]:
+    """``evaluate.results --figures``: the committed comparisons N = 3, K = 2, 3, 4 (holonomic) whose every method
+    has ``per_episode`` outcomes, so that the figure runs no evaluation of its own."""
+    inputs = []
+    for obstacles in (2, 3, 4):
+        path = Path(results_dir) / "compare" / f"{ConfigKey(3, obstacles, 'holonomic').name}.json"
+        if path.is_file():
+            methods = load_report(path)["methods"]
+            if methods and all(isinstance(record.get("per_episode"), dict) for record in methods.values()):
+                inputs.append(str(path))
+    if not inputs:
+        raise MissingInputs("needs results/compare/N3_K{2,3,4}_holonomic.json with per_episode outcomes "
+                            "(python -m evaluate.results --run)")
+    return ["--inputs", *inputs, "--no-progress"]
 
 
 def success_times(record: dict[str, Any], source: str = "report") -> np.ndarray:

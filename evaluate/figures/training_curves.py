@@ -24,11 +24,17 @@ from typing import Sequence
 import numpy as np
 
 from evaluate.figures.common import method_color, plt, save_figure
-from evaluate.figures.runs import Structure, TrainingRun, group_runs, load_runs, mean_std
+from evaluate.figures.runs import COMMITTED_RUNS, Structure, TrainingRun, group_runs, load_runs, mean_std, training_records
 
 METRICS: dict[str, tuple[str, str]] = {"success_rate": ("success", "validation success rate"),
                                        "mean_return": ("return", "validation mean return")}
 CSV_COLUMNS: tuple[str, ...] = ("robots", "obstacles", "dynamics", "method", "metric", "step", "mean", "std", "runs")
+CURVE_STEPS = 1_000_000  # docs/RESULTS.md: the extra seeds and obstacle counts ran this many transitions (C-PPO 0.5M)
+
+
+def document_argv(results_dir: Path) -> list[str]:
+    """``evaluate.results --figures``: every committed run record, cut at the budget the seeds share."""
+    return ["--runs", str(training_records(results_dir) / "*"), "--max-steps", str(CURVE_STEPS)]
 
 
 def curve_table(groups: dict[Structure, dict[str, list[TrainingRun]]]) -> list[dict[str, object]]:
@@ -92,8 +98,9 @@ def write_table(path: Path, rows: list[dict[str, object]]) -> Path:
 def main(argv: Sequence[str] | None = None) -> list[Path]:
     parser = argparse.ArgumentParser(prog="python -m evaluate.figures.training_curves",
                                      description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", nargs="+", default=["runs/*"],
-                        help="run folders, folders of runs or glob patterns (quote them; default 'runs/*')")
+    parser.add_argument("--runs", nargs="+", default=[COMMITTED_RUNS],
+                        help="run folders, folders of runs or glob patterns (quote them; default "
+                             f"'{COMMITTED_RUNS}', the committed run records)")
     parser.add_argument("--max-steps", type=int, help="cut every run at this many environment steps (a common "
                         "range when seeds ran for different budgets)")
     parser.add_argument("--out", type=Path, default=Path("docs/figures"), help="output folder (default docs/figures)")

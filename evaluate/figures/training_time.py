@@ -26,10 +26,17 @@ import numpy as np
 from matplotlib.lines import Line2D
 
 from evaluate.figures.common import method_color, plt, save_figure
-from evaluate.figures.runs import TrainingRun, load_runs
+from evaluate.figures.runs import COMMITTED_RUNS, TrainingRun, load_runs, training_records
 
 CSV_COLUMNS: tuple[str, ...] = ("run", "method", "robots", "obstacles", "dynamics", "seed", "best_success_rate",
                                 "threshold", "converged", "convergence_minutes", "total_minutes")
+
+
+def document_argv(results_dir: Path) -> list[str]:
+    """``evaluate.results --figures``: the full-budget runs of N = 3, 4, 5 (K = 3, holonomic, seed 0)."""
+    return ["--runs", str(training_records(results_dir) / "*_K3_holonomic_s0")]
+
+
 _TOLERANCE = 1e-9  # success rates are ratios of episode counts: 0.9 * 0.9 must count as reaching 0.81
 
 
@@ -122,8 +129,9 @@ def write_table(path: Path, results: Sequence[Convergence]) -> Path:
 
 def main(argv: Sequence[str] | None = None) -> list[Path]:
     parser = argparse.ArgumentParser(prog="python -m evaluate.figures.training_time", description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", nargs="+", default=["runs/*"],
-                        help="run folders, folders of runs or glob patterns (quote them; default 'runs/*')")
+    parser.add_argument("--runs", nargs="+", default=[COMMITTED_RUNS],
+                        help="run folders, folders of runs or glob patterns (quote them; default "
+                             f"'{COMMITTED_RUNS}', the committed run records)")
     parser.add_argument("--fraction", type=float, default=0.9,
                         help="converged at this fraction of the run's best validation success rate (default 0.9)")
     parser.add_argument("--min-success", type=float, default=0.5,
