@@ -400,3 +400,16 @@ def test_cppo_trains_on_the_same_world_and_team_reward_as_marl_rvo() -> None:
     _, rewards, _, _ = env.step(actions)
     assert np.allclose(rewards, maddpg_signal.rewards(twin, result.rewards, result.terminated, before), atol=1e-5)
     assert not np.allclose(rewards, result.rewards, atol=1e-3)  # the signal is really there
+
+
+def test_an_explicit_set_network_checkpoint_runs_at_other_team_sizes(tmp_path) -> None:
+    from toolkit import train
+    from toolkit.checkpoint import CheckpointError
+
+    assert train.main(["marl-rvo", "--robots", "3", "--out", str(tmp_path / "n3"), *TINY_CLI]) == 0
+    for robots, obstacles in ((3, 3), (5, 2), (2, 4)):
+        result = evaluate(make_policy("marl-rvo", checkpoint=tmp_path / "n3" / "latest"),
+                          WorldConfig(robots=robots, obstacles=obstacles), episodes=2)
+        assert result.steps.shape == (2,)
+    with pytest.raises(CheckpointError, match="dynamics"):  # another robot model is another action semantics
+        evaluate(make_policy("marl-rvo", checkpoint=tmp_path / "n3" / "latest"), WorldConfig(dynamics="unicycle"), episodes=1)

@@ -82,6 +82,11 @@ class LearnedPolicy(Policy):
     def _build(self, checkpoint: Checkpoint) -> Callable[[np.ndarray], np.ndarray]:
         raise NotImplementedError
 
+    @staticmethod
+    def size_agnostic(checkpoint: Checkpoint) -> bool:
+        """Whether the checkpoint's networks run for any number of robots and obstacles (same dynamics)."""
+        return False
+
     def reset(self, world: Any, seeds: np.ndarray) -> None:
         super().reset(world, seeds)
         c = world.config
@@ -93,10 +98,10 @@ class LearnedPolicy(Policy):
                                         f"obstacles={c.obstacles}, dynamics={c.dynamics!r}; train one with:\n  "
                                         + train_command(self.name, *structure))
             self.load(path, world)
-        elif structure != self._structure:
+        elif structure != self._structure and not (self.size_agnostic(self.checkpoint) and structure[2] == self._structure[2]):
             raise CheckpointError(f"{self.name}: checkpoint {self.checkpoint.path} is for robots, obstacles, dynamics = "
                                   f"{self._structure}, the world has {structure}")
-        else:  # same structure: still check the dims (observation layout may have changed)
+        elif structure == self._structure:  # same structure: still check the dims (observation layout may have changed)
             meta = self.checkpoint.meta
             if (meta.get("obs_dim"), meta.get("action_dim")) != (world.obs_dim, world.action_dim):
                 raise CheckpointError(f"{self.name}: checkpoint {self.checkpoint.path} has obs_dim={meta.get('obs_dim')}, "
@@ -109,9 +114,14 @@ class LearnedPolicy(Policy):
 
 
 class MADDPGPolicy(LearnedPolicy):
-    """Decentralized MADDPG actors: robot n's action from robot n's observation only."""
+    """Decentralized MADDPG actors: robot n's action from robot n's observation only. A checkpoint of the
+    size-agnostic ``"set"`` networks, given explicitly, runs on worlds of any ``N`` and ``K`` (same dynamics)."""
 
     algorithm = "maddpg"
+
+    @staticmethod
+    def size_agnostic(checkpoint: Checkpoint) -> bool:
+        return (checkpoint.meta.get("algo") or {}).get("network") == "set"
 
     def _build(self, checkpoint: Checkpoint) -> Callable[[np.ndarray], np.ndarray]:
         from toolkit.maddpg import MADDPGConfig, build_actor
