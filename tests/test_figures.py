@@ -161,6 +161,23 @@ def test_training_time_to_ninety_percent_of_best(tmp_path) -> None:
     assert read_csv(half[1])[0]["convergence_minutes"] == "1.0"  # 0.2 >= 0.5 * 0.4
     with pytest.raises(SystemExit):
         training_time.main(["--runs", str(runs), "--fraction", "0"])
+    # --target: an absolute success rate (a = 0.95 at 180 s; b peaks at 0.9 < 0.95: not converged)
+    absolute = {Path(r["run"]).name: r for r in read_csv(training_time.main(
+        ["--runs", str(runs), "--target", "0.95", "--out", str(tmp_path / "abs")])[1])}
+    assert (absolute["a"]["converged"], absolute["a"]["convergence_minutes"]) == ("True", "3.0")
+    assert absolute["b"]["converged"] == "False"
+
+
+def test_warm_started_runs_count_their_parents_wall_time(tmp_path) -> None:
+    import yaml
+
+    write_run(tmp_path, "child", "marl-rvo", 0, [(1, 60, 0.5, 0), (2, 120, 0.95, 0)], robots=4)
+    config = yaml.safe_load((tmp_path / "child" / "config.yaml").read_text())
+    config["parent"] = {"checkpoint": "runs/n3/best", "chain_wall_time_s": 600.0}
+    (tmp_path / "child" / "config.yaml").write_text(yaml.safe_dump(config))
+    run = load_run(tmp_path / "child")
+    assert list(run.wall_time_s) == [660.0, 720.0]
+    assert training_time.convergence(run, target=0.9).convergence_minutes == 12.0
 
 
 # --- trajectories ------------------------------------------------------------------------------------

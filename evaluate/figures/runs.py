@@ -38,7 +38,7 @@ class TrainingRun:
     dynamics: str
     seed: int
     steps: np.ndarray  # int, environment transitions at each validation
-    wall_time_s: np.ndarray  # float s, training wall time at each validation
+    wall_time_s: np.ndarray  # float s, training wall time at each validation (warm starts: + the parents' chain)
     success_rate: np.ndarray  # float in [0, 1], validation success rate
     mean_return: np.ndarray  # float, mean undiscounted team return of the validation episodes
 
@@ -106,7 +106,8 @@ def load_run(path: Path) -> TrainingRun:
                        obstacles=int(world.get("obstacles", defaults.obstacles)),
                        dynamics=str(world.get("dynamics", defaults.dynamics)),
                        seed=int((config.get("algo") or {}).get("seed", 0)),
-                       steps=np.array(sorted(rows), dtype=np.int64), wall_time_s=column("wall_time_s"),
+                       steps=np.array(sorted(rows), dtype=np.int64),
+                       wall_time_s=column("wall_time_s") + float((config.get("parent") or {}).get("chain_wall_time_s", 0.0)),
                        success_rate=column("success_rate"), mean_return=column("mean_return"))
 
 

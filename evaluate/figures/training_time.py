@@ -6,7 +6,9 @@ rate, the convergence time is the training wall time (minutes) of the first vali
 is at least ``fraction * best`` (``--fraction``, default 0.9, i.e. 90% of the run's own best). A run whose
 best is below ``min_success`` (``--min-success``, default 0.5) never converged: it is drawn as a hollow
 marker at its total training time (the wall time of its last validation) and listed as not converged, so
-a run that peaked at 2% does not count as converged at 1.8%.
+a run that peaked at 2% does not count as converged at 1.8%. ``--target 0.9`` uses an absolute rule instead:
+the first validation with a success rate of at least 0.9. Times of a warm-started run include its
+parents' (``parent.chain_wall_time_s`` in its ``config.yaml``): what the curriculum cost in all.
 
 ``training_time.png``: one panel per ``(dynamics, obstacles)``; per method, one point per run (seed) and
 the mean over its converged runs at each robot count (line). ``training_time.csv``: one row per run
@@ -60,9 +62,14 @@ class Convergence:
                 "total_minutes": self.total_minutes}
 
 
-def convergence(run: TrainingRun, fraction: float = 0.9, min_success: float = 0.5) -> Convergence:
+def convergence(run: TrainingRun, fraction: float = 0.9, min_success: float = 0.5,
+                target: float | None = None) -> Convergence:
     """When ``run`` first reached ``fraction`` of its best validation success rate (if that best is at
-    least ``min_success``)."""
+    least ``min_success``), or, with ``target``, when it first reached that absolute success rate."""
+    if target is not None:
+        if not 0.0 < target <= 1.0:
+            raise ValueError(f"target: must be in (0, 1], got {target}")
+        fraction, min_success = 1.0, target
     if not 0.0 < fraction <= 1.0:
         raise ValueError(f"fraction: must be in (0, 1], got {fraction}")
     if not 0.0 <= min_success <= 1.0:
@@ -70,7 +77,7 @@ def convergence(run: TrainingRun, fraction: float = 0.9, min_success: float = 0.
     if run.steps.size == 0:
         raise ValueError(f"{run.path}: no validation rows")
     best = float(run.success_rate.max())
-    threshold = fraction * best
+    threshold = fraction * best if target is None else target
     total = float(run.wall_time_s[-1]) / 60.0
     if best <= 0.0 or best < min_success:
         return Convergence(run, best, threshold, False, None, total)
@@ -136,8 +143,13 @@ def main(argv: Sequence[str] | None = None) -> list[Path]:
                         help="converged at this fraction of the run's best validation success rate (default 0.9)")
     parser.add_argument("--min-success", type=float, default=0.5,
                         help="a run whose best validation success is below this never converged (default 0.5)")
+    parser.add_argument("--target", type=float, default=None,
+                        help="instead: converged when the validation success rate first reaches this absolute value, "
+                             "e.g. 0.9 (default: none, the relative rule)")
     parser.add_argument("--out", type=Path, default=Path("docs/figures"), help="output folder (default docs/figures)")
     args = parser.parse_args(argv)
+    if args.target is not None and not 0.0 < args.target <= 1.0:
+        parser.error(f"--target must be in (0, 1], got {args.target}")
     if not 0.0 < args.fraction <= 1.0:
         parser.error(f"--fraction must be in (0, 1], got {args.fraction}")
     if not 0.0 <= args.min_success <= 1.0:
@@ -146,7 +158,7 @@ def main(argv: Sequence[str] | None = None) -> list[Path]:
         runs = load_runs(args.runs)
     except ValueError as error:
         parser.error(str(error))
-    results = sorted((convergence(r, args.fraction, args.min_success) for r in runs),
+    results = sorted((convergence(r, args.fraction, args.min_success, args.target) for r in runs),
                      key=lambda c: (c.run.dynamics, c.run.obstacles, c.run.method, c.run.robots, c.run.seed, str(c.run.path)))
     args.out.mkdir(parents=True, exist_ok=True)
     paths = [plot(args.out / "training_time.png", results), write_table(args.out / "training_time.csv", results)]
