@@ -26,6 +26,7 @@ def test_unknown_section_is_refused(capsys) -> None:
     assert "unknown section" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_maddpg_sections_measure_both_team_sizes(tmp_path) -> None:
     path = tmp_path / "bench.json"
     main(["--seconds", "0.05", "--only", "maddpg_updates_per_s_B1024,maddpg_training_env_steps_per_s", "--json", str(path)])

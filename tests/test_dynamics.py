@@ -103,6 +103,7 @@ def test_double_integrator_only_realises_reachable_velocities(safety: str) -> No
     assert projected > 100  # the layer was busy
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("robots,obstacles", [(3, 2), (5, 4)])
 def test_double_integrator_with_min_safety_never_collides_under_random_actions(robots: int, obstacles: int) -> None:
     config = WorldConfig(robots=robots, obstacles=obstacles, dynamics="double_integrator", safety="min")
@@ -112,6 +113,7 @@ def test_double_integrator_with_min_safety_never_collides_under_random_actions(r
     assert unsafe_audited > 0 and unsafe_counted > 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("safety", ["min", "sigmoid"])
 def test_double_integrator_adversarial_actions_never_collide(safety: str) -> None:
     config = WorldConfig(robots=5, obstacles=4, dynamics="double_integrator", safety=safety)

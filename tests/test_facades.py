@@ -135,6 +135,7 @@ def test_gymnasium_make_passes_world_keywords_and_registration_is_idempotent() -
 
 
 # --- SB3 VecEnv ------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_ppo_learns_on_the_batched_vec_env() -> None:
     from stable_baselines3 import PPO
 

@@ -61,6 +61,7 @@ def run_audited(config: WorldConfig, seed: int, policy: str, steps: int) -> tupl
     return audit.collisions, counted
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("dynamics", ["holonomic", "unicycle"])
 @pytest.mark.parametrize("robots,obstacles", [(3, 2), (3, 4), (5, 2), (5, 4)])
 def test_min_projection_never_collides_under_random_actions(dynamics: str, robots: int, obstacles: int) -> None:
@@ -72,6 +73,7 @@ def test_min_projection_never_collides_under_random_actions(dynamics: str, robot
     assert unsafe_audited > 0 and unsafe_counted > 0  # the same seeds do collide without the layer
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("dynamics", ["holonomic", "unicycle"])
 @pytest.mark.parametrize("safety", ["min", "sigmoid"])
 def test_adversarial_actions_never_collide(dynamics: str, safety: str) -> None:

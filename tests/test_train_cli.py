@@ -80,6 +80,7 @@ def test_short_training_run_writes_a_checkpoint_that_loads_and_acts(method: str,
                           _act(make_policy(method, checkpoint=out / "best"), world))
 
 
+@pytest.mark.slow
 def test_same_seed_same_run_gives_identical_parameters(tmp_path: Path) -> None:
     run("marl-rvo", tmp_path / "a", 240, "--seed", "3")
     run("marl-rvo", tmp_path / "b", 240, "--seed", "3")
@@ -89,6 +90,7 @@ def test_same_seed_same_run_gives_identical_parameters(tmp_path: Path) -> None:
     assert any(not torch.equal(a[k], c[k]) for k in a)
 
 
+@pytest.mark.slow
 def test_resume_continues_the_step_counter_and_optimizer_state(tmp_path: Path) -> None:
     out = tmp_path / "run"
     assert run("marl-rvo", out, 160) == 0
@@ -132,6 +134,7 @@ def test_ctrl_c_saves_the_latest_checkpoint_and_exits_cleanly(tmp_path: Path, mo
     assert load_checkpoint(out / "latest").meta["steps"] == 96
 
 
+@pytest.mark.slow
 def test_sigint_in_a_subprocess_saves_and_exits_with_130(tmp_path: Path) -> None:
     import signal
     import time
@@ -167,8 +170,9 @@ def test_checkpoint_round_trip_and_clear_errors(tmp_path: Path) -> None:
         load_checkpoint(copy, world_config=WorldConfig(robots=4))
     world = World(WorldConfig(robots=4, obstacles=3), num_envs=1)
     world.reset(seed=0)
-    with pytest.raises(CheckpointError, match="robots"):
-        make_policy("marl-rvo", checkpoint=copy).reset(world, np.zeros(1, dtype=np.int64))
+    policy = make_policy("marl-rvo", checkpoint=copy)  # set networks: the same checkpoint runs with N = 4
+    policy.reset(world, np.zeros(1, dtype=np.int64))
+    assert policy.act(world).shape == (1, 4, 3)
     with pytest.raises(CheckpointError, match="method 'marl-rvo', not 'cppo'"):
         make_policy("cppo", checkpoint=copy)
 

@@ -277,6 +277,7 @@ def test_min_projection_is_feasible_and_keeps_safe_inputs():
     assert np.allclose(result.velocity[safe_clipped], clipped[safe_clipped])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("cones, walls, seed", [(4, 2, 3), (6, 4, 13)])
 def test_min_projection_is_no_farther_than_brute_force(cones: int, walls: int, seed: int):
     rng = np.random.default_rng(seed)
@@ -305,6 +306,7 @@ def test_min_projection_is_no_farther_than_brute_force(cones: int, walls: int, s
     assert checked >= 40
 
 
+@pytest.mark.slow
 def test_min_projection_segment_variant():
     rng = np.random.default_rng(4)
     rows, max_speed = 3000, 0.5

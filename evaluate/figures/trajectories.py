@@ -41,8 +41,13 @@ if TYPE_CHECKING:
 
 
 def document_argv(results_dir: Path) -> list[str]:
-    """``evaluate.results --figures``: the defaults (shipped MARL+RVO checkpoint, 3 evaluation episodes)."""
-    return ["--no-progress"]
+    """``evaluate.results --figures``: 3 evaluation episodes (N = 3, K = 3, holonomic) of MARL+RVO, or, while it
+    has no shipped checkpoint there, of the first learned method of the table of methods that has one (RVO if none)."""
+    from toolkit.methods import CHECKPOINT_ROOT, ConfigKey, learned_methods
+
+    key = ConfigKey(3, 3, "holonomic").name
+    shipped = [m for m in ("marl-rvo", *learned_methods()) if (CHECKPOINT_ROOT / m / key / "meta.json").is_file()]
+    return ["--method", shipped[0] if shipped else "rvo", "--no-progress"]
 
 
 class RecordingPolicy(Policy):
