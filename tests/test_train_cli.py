@@ -247,3 +247,145 @@ def test_world_differences_warn_only_where_they_matter() -> None:
         check_world(meta, WorldConfig(safety="min", max_speed=0.4))
     with pytest.raises(CheckpointError, match="robots"):
         check_world(meta, WorldConfig(robots=4))
+
+
+# --- shipping, checkpoint integrity, CLI checks, learner statistics (issue 10) ---------------------------
+def _fake_run(root: Path, name: str, success_rate: float, collisions: int = 0, ttg: float = 3.0) -> Path:
+    """A finished run folder as ``toolkit.train`` leaves it, with a held-out test result of our choosing."""
+    import yaml
+
+    run_dir = root / name
+    config = train.load_config("marl-rvo")
+    config["world"].update(robots=3, obstacles=3, dynamics="holonomic")
+    config["algo"]["seed"] = 0
+    (run_dir).mkdir(parents=True)
+    (run_dir / "config.yaml").write_text(yaml.safe_dump(config, sort_keys=False))
+    (run_dir / "command.txt").write_text(f"python -m toolkit.train marl-rvo --out {name}\n")
+    (run_dir / "versions.json").write_text("{}\n")
+    test = {"episodes": 500, "success_rate": success_rate, "mean_time_to_goal": ttg, "collisions": collisions,
+            "collision_episodes": min(collisions, 500), "coverage_rate": success_rate, "mean_return": -10.0}
+    (run_dir / "results.json").write_text(json.dumps({"steps": 640, "wall_time_s": 60.0, "test_best": test,
+                                                      "test_latest": test, "best_steps": 640}))
+    save_checkpoint(run_dir / "best", {"w": torch.full((2,), success_rate)},
+                    {"method": "marl-rvo", "world": WorldConfig().to_dict(), "steps": 640,
+                     "evaluation": {"success_rate": success_rate, "step": 640}})
+    return run_dir
+
+
+def test_ship_refuses_a_worse_checkpoint_unless_forced_and_says_what_it_replaced(tmp_path: Path, capsys) -> None:
+    from toolkit.ship import main as ship_main
+
+    dest = tmp_path / "shipped"
+    good, worse, better = (_fake_run(tmp_path, n, s) for n, s in (("good", 0.9), ("worse", 0.0), ("better", 0.95)))
+    ship_main([str(good), "--dest", str(dest)])
+    shipped = (dest / "model.pt").read_bytes()
+    with pytest.raises(SystemExit, match=r"worse.*90\.0%.*0\.0%.*--force"):
+        ship_main([str(worse), "--dest", str(dest)])
+    assert (dest / "model.pt").read_bytes() == shipped  # untouched
+    ship_main([str(better), "--dest", str(dest)])
+    out = capsys.readouterr().out
+    assert "replaced" in out and "90.0%" in out and "95.0%" in out
+    assert (dest / "model.pt").read_bytes() == (better / "best" / "model.pt").read_bytes()
+    ship_main([str(worse), "--dest", str(dest), "--force"])
+    assert "replaced" in capsys.readouterr().out
+    assert json.loads((dest / "results.json").read_text())["test_best"]["success_rate"] == 0.0
+    # equal success: fewer collisions, then a shorter time to goal, decide
+    same_but_collides = _fake_run(tmp_path, "collides", 0.0, collisions=3)
+    with pytest.raises(SystemExit, match="worse"):
+        ship_main([str(same_but_collides), "--dest", str(dest)])
+
+
+def test_meta_json_is_covered_by_the_checkpoint_hashes(tmp_path: Path) -> None:
+    directory = save_checkpoint(tmp_path / "ckpt", {"w": torch.ones(3)},
+                                {"method": "marl-rvo", "algo": {"goal_order": "world"}, "seed": 0})
+    assert load_checkpoint(directory).meta["algo"] == {"goal_order": "world"}
+    meta = json.loads((directory / "meta.json").read_text())
+    meta["algo"]["goal_order"] = "nearest"  # an edit that keeps the file valid JSON
+    (directory / "meta.json").write_text(json.dumps(meta, indent=2))
+    with pytest.raises(CheckpointError, match="meta.json.*edited"):
+        load_checkpoint(directory)
+
+
+def test_every_shipped_checkpoint_verifies_its_meta_hash() -> None:
+    from toolkit.checkpoint import read_meta
+
+    folders = sorted((ROOT / "checkpoints").glob("*/*/meta.json"))
+    assert folders
+    for meta_path in folders:
+        assert "meta_sha256" in read_meta(meta_path.parent), meta_path
+
+
+@pytest.mark.parametrize("flag,value", [("--timesteps", "0"), ("--timesteps", "-5"), ("--time-limit", "0"),
+                                        ("--time-limit", "-1.5")])
+def test_timesteps_and_time_limit_must_be_positive(tmp_path: Path, flag: str, value: str, capsys) -> None:
+    with pytest.raises(SystemExit):
+        train.main(["marl", "--out", str(tmp_path / "run"), flag, value, "--no-progress"])
+    assert flag in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
+def test_world_settings_in_the_wrong_section_are_world_errors(tmp_path: Path) -> None:
+    with pytest.raises(SystemExit, match=r"^world config: obstacles"):  # too many obstacles to place
+        train.main(["marl", "--obstacles", "40", "--out", str(tmp_path / "a"), "--no-progress"])
+    with pytest.raises(SystemExit, match=r"world setting.*robot_radius.*world\.robot_radius"):
+        train.main(["marl", "--set", "algo.robot_radius=0.1", "--out", str(tmp_path / "b"), "--no-progress"])
+    with pytest.raises(SystemExit, match=r"algo setting.*hidden.*algo\.hidden"):
+        train.main(["marl", "--set", "world.hidden=8", "--out", str(tmp_path / "c"), "--no-progress"])
+
+
+def _episodes_seen_by_the_world(world: World) -> list[dict[str, float]]:
+    """Wrap ``world.step`` and rebuild every finished episode's statistics from the raw step results."""
+    finished: list[dict[str, float]] = []
+    returns, lengths, collisions = (np.zeros(world.num_envs) for _ in range(3))
+    step = world.step
+
+    def recording(actions: np.ndarray):
+        result = step(actions)
+        returns[:] += result.rewards
+        lengths[:] += 1
+        collisions[:] += result.collisions
+        for i in np.flatnonzero(result.terminated | result.truncated):
+            finished.append({"return": float(returns[i]), "length": int(lengths[i]), "collisions": int(collisions[i]),
+                             "success": float(bool(result.success[i]) and collisions[i] == 0)})
+            returns[i] = lengths[i] = collisions[i] = 0
+        return result
+
+    world.step = recording
+    return finished
+
+
+@pytest.mark.parametrize("method", ["marl", "cppo"])
+def test_both_learners_log_the_same_episode_statistics(method: str) -> None:
+    """Both learners' ``finished`` episodes (return, length, success, collisions) agree with the world's own step
+    results, with success meaning "every goal covered and no collision in the episode"."""
+    config = train.load_config(method)
+    for assignment in (CPPO_TINY if method == "cppo" else MADDPG_TINY)[8::2]:  # the --set values
+        train.apply_override(config, assignment)
+    config["world"].update(episode_length=20)
+    config["algo"]["num_envs"] = 16
+    world = WorldConfig().replace(**config["world"], safety="none")  # no safety layer: contacts happen
+    trainer = train.build_trainer(config, world)
+    expected = _episodes_seen_by_the_world(trainer.env.world if method == "cppo" else trainer.world)
+    trainer.learn(640)
+    assert trainer.finished and len(trainer.finished) == len(expected)
+    assert all(set(e) == set(train.EPISODE_KEYS) for e in trainer.finished)
+    assert sum(e["collisions"] for e in expected) > 0  # the check below means something
+    key = lambda e: (e["length"], e["collisions"], e["success"], round(e["return"], 6))  # noqa: E731
+    assert sorted(map(key, trainer.finished)) == sorted(map(key, expected))
+
+
+def test_cppo_honours_timesteps_and_its_progress_bar_keeps_its_total(tmp_path: Path, monkeypatch) -> None:
+    import tqdm
+
+    bars = []
+
+    class Recorded(tqdm.tqdm):
+        def close(self) -> None:
+            bars.append((self.n, self.total))
+            super().close()
+
+    monkeypatch.setattr(tqdm, "tqdm", Recorded)
+    argv = [a for a in CPPO_TINY if a != "--no-progress"]
+    assert train.main(["cppo", "--timesteps", "160", "--out", str(tmp_path / "run"), *argv]) == 0  # rollout: 128
+    assert load_checkpoint(tmp_path / "run" / "latest").meta["steps"] == 160
+    assert bars[0] == (160, 160)

@@ -9,7 +9,11 @@ A checkpoint is a directory:
   states, also loaded with ``weights_only=True`` (nested dicts/lists of tensors and numbers only).
 - ``replay.pt`` (optional, MADDPG with ``save_replay: true``): the replay buffer's tensors.
 - ``meta.json``: method, world config (``WorldConfig.to_dict()``), algorithm config, observation/action
-  dims, library versions, train command, seed, wall time, steps, and the SHA-256 of every file above.
+  dims, library versions, train command, seed, wall time, steps, and the SHA-256 of every file above
+  (``files``). ``meta.json`` is covered too: ``meta_sha256`` is the SHA-256 of its own canonical JSON
+  (sorted keys, no whitespace) without that key, so an edited entry (say ``algo.goal_order``) is detected
+  like a flipped byte in ``model.pt``. Format 1 files (written before ``meta_sha256`` existed) still load,
+  with a warning.
 
 Writes are atomic per file (a temporary file in the same directory, ``fsync``, then ``os.replace``) and
 ``meta.json`` is written last: a reader never sees a half-written file, and a crash between two files
@@ -32,7 +36,9 @@ from typing import Any, Mapping
 
 import torch
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: meta.json carries meta_sha256; 1: it does not (still readable)
+READABLE_FORMATS: tuple[int, ...] = (1, 2)
+META_HASH = "meta_sha256"
 MODEL_FILE = "model.pt"
 TRAINING_FILE = "training.pt"
 REPLAY_FILE = "replay.pt"
@@ -131,6 +137,20 @@ def _sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
+def meta_digest(meta: Mapping[str, Any]) -> str:
+    """SHA-256 of ``meta``'s canonical JSON (sorted keys, no whitespace), ``meta_sha256`` left out."""
+    body = {k: v for k, v in meta.items() if k != META_HASH}
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
+    return _sha256(text.encode("utf-8"))
+
+
+def _with_digest(meta: Mapping[str, Any]) -> str:
+    """The ``meta.json`` text of ``meta`` (already JSON-safe) with its ``meta_sha256``."""
+    parsed = json.loads(json.dumps(meta, sort_keys=True, allow_nan=False))  # hash exactly what a reader parses
+    parsed[META_HASH] = meta_digest(parsed)
+    return json.dumps(parsed, indent=2, sort_keys=True, allow_nan=False) + "\n"
+
+
 # --- save ------------------------------------------------------------------------------------------
 def save_checkpoint(directory: str | Path, model: Mapping[str, torch.Tensor], meta: Mapping[str, Any],
                     training: Mapping[str, Any] | None = None,
@@ -153,13 +173,13 @@ def save_checkpoint(directory: str | Path, model: Mapping[str, torch.Tensor], me
         files[REPLAY_FILE] = _tensor_bytes({k: v.detach().cpu() for k, v in replay.items()})
     full_meta = {"format": FORMAT_VERSION, **dict(meta), "versions": versions(),
                  "files": {name: _sha256(data) for name, data in files.items()}}
-    meta_text = json.dumps(json_safe(full_meta), indent=2, sort_keys=True, default=_json_default, allow_nan=False)
+    meta_text = _with_digest(json.loads(json.dumps(json_safe(full_meta), default=_json_default, allow_nan=False)))
     for name, data in files.items():
         atomic_write_bytes(directory / name, data)
     for stale in (TRAINING_FILE, REPLAY_FILE):  # an older checkpoint's optional files no longer apply
         if stale not in files and (directory / stale).exists():
             (directory / stale).unlink()
-    atomic_write_text(directory / META_FILE, meta_text + "\n")
+    atomic_write_text(directory / META_FILE, meta_text)
     return directory
 
 
@@ -210,8 +230,15 @@ def read_meta(path: str | Path) -> dict[str, Any]:
         raise CheckpointError(f"checkpoint {directory}: {META_FILE} is corrupt ({error})") from None
     if not isinstance(meta, dict) or "files" not in meta or "method" not in meta:
         raise CheckpointError(f"checkpoint {directory}: {META_FILE} lacks 'method'/'files' (corrupt or not a checkpoint)")
-    if meta.get("format") != FORMAT_VERSION:
-        raise CheckpointError(f"checkpoint {directory}: format {meta.get('format')!r}, this code reads {FORMAT_VERSION}")
+    if meta.get("format") not in READABLE_FORMATS:
+        raise CheckpointError(f"checkpoint {directory}: format {meta.get('format')!r}, this code reads "
+                              f"{list(READABLE_FORMATS)}")
+    if meta["format"] >= 2:
+        if meta.get(META_HASH) != meta_digest(meta):
+            raise CheckpointError(f"checkpoint {directory}: {META_FILE} was edited or is corrupt (its SHA-256 does not "
+                                  f"match {META_HASH})")
+    else:
+        warnings.warn(f"checkpoint {directory}: {META_FILE} is format 1, not covered by a hash", stacklevel=2)
     return meta
 
 

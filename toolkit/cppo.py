@@ -155,19 +155,34 @@ class CPPOTrainer:
         self.model.set_logger(configure(folder, ["tensorboard"]))
 
     def learn(self, total_timesteps: int, hook: Callable[["CPPOTrainer"], None] | None = None) -> None:
+        """Train until ``steps == total_timesteps`` (the first vectorized step that reaches it: collection stops
+        there, so a last partial rollout is collected but not trained on); ``hook(self)`` after every step.
+
+        Finished episodes go to ``finished`` as ``{"return", "length", "success", "collisions"}`` with
+        MADDPG's meanings: the world's undiscounted team return, steps, 1.0 when every goal was covered with
+        no collision in the episode, and the episode's new contacts.
+        """
         from stable_baselines3.common.callbacks import BaseCallback
 
         trainer = self
+        collisions = np.zeros(self.env.num_envs, dtype=np.int64)  # new contacts of each running episode
 
         class Hook(BaseCallback):
+            def _on_training_start(self) -> None:
+                collisions[:] = 0  # SB3 may have reset the environments for this call
+
             def _on_step(self) -> bool:
-                for info in self.locals.get("infos", ()):
+                for i, info in enumerate(self.locals.get("infos", ())):
+                    collisions[i] += info["collisions"]
                     if "episode" in info:
-                        trainer.finished.append({"return": info["episode"]["r"], "length": info["episode"]["l"],
-                                                 "success": float(info["is_success"]), "collisions": 0})
+                        trainer.finished.append({"return": float(info["episode"]["r"]),
+                                                 "length": int(info["episode"]["l"]),
+                                                 "success": float(info["is_success"] and collisions[i] == 0),
+                                                 "collisions": int(collisions[i])})
+                        collisions[i] = 0
                 if hook is not None:
                     hook(trainer)
-                return True
+                return trainer.steps < total_timesteps
 
         remaining = total_timesteps - self.steps
         if remaining > 0:

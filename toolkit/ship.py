@@ -1,22 +1,29 @@
-"""``python -m toolkit.ship RUN_DIR``: copy a finished training run's checkpoint into ``checkpoints/``.
+"""``python -m toolkit.ship RUN_DIR [--force]``: copy a finished training run's checkpoint into ``checkpoints/``.
 
 The shipped folder ``checkpoints/<method>/N<N>_K<K>_<dynamics>/`` (where ``evaluate.compare`` looks) gets
 ``model.pt`` and ``meta.json`` of the run's ``best/`` checkpoint (chosen on validation episodes, never on the
 test episodes), the run's ``config.yaml``, ``results.json`` (its held-out test of ``best`` and ``latest``)
 and a ``TRAINING.md`` written from those files: command, seed, wall time, transitions, selection and test.
 `versions.json` (machine and package versions) too. The optimizer state (``training.pt``) stays in the run folder.
+
+Shipping over an existing checkpoint compares the two held-out test results (``results.json``: ``test_best``,
+the same ``test_episodes`` episodes of ``test_seed + i`` for both): a higher success rate wins, then fewer
+collisions, then a shorter mean time to goal. A worse run is refused unless ``--force``; whatever is replaced
+is named on the terminal.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import shutil
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import yaml
 
+from toolkit.checkpoint import CheckpointError, load_checkpoint
 from toolkit.learned import default_checkpoint
 from toolkit.methods import label as method_label
 
@@ -64,20 +71,88 @@ def training_record(config: dict[str, Any], command: str, results: dict[str, Any
     return "\n".join(lines) + "\n"
 
 
-def ship(run: Path, dest: Path | None = None) -> Path:
-    """Copy ``run``'s best checkpoint and records to ``dest`` (default: where ``evaluate.compare`` looks)."""
+class ShipError(ValueError):
+    """A run that cannot be shipped, or would replace a better shipped checkpoint."""
+
+
+def held_out_test(results: dict[str, Any], where: Path) -> dict[str, Any]:
+    """The held-out test of a ``results.json`` (of ``best``, else of ``latest``)."""
+    test = results.get("test_best") or results.get("test_latest")
+    if not isinstance(test, dict) or not {"success_rate", "collisions", "episodes"} <= set(test):
+        raise ShipError(f"{where}: no held-out test result (test_best / test_latest)")
+    return test
+
+
+def test_score(test: dict[str, Any]) -> tuple[float, float, float]:
+    """Order of held-out test results: higher success rate, then fewer collisions, then shorter time to goal."""
+    ttg = test.get("mean_time_to_goal")
+    ttg = math.inf if ttg is None or (isinstance(ttg, float) and math.isnan(ttg)) else float(ttg)
+    return float(test["success_rate"]), -float(test["collisions"]), -ttg
+
+
+def describe_test(test: dict[str, Any]) -> str:
+    ttg = test.get("mean_time_to_goal")
+    ttg_text = "n/a" if ttg is None or ttg != ttg else f"{ttg:.2f} s"
+    return (f"test success {100 * test['success_rate']:.1f}% of {test['episodes']}, {test['collisions']} collisions, "
+            f"time to goal {ttg_text}")
+
+
+def _replacement(run: Path, config: dict[str, Any], test: dict[str, Any], dest: Path, force: bool) -> str | None:
+    """What shipping ``run`` to ``dest`` replaces (None: nothing); ``ShipError`` if it is worse and not ``force``."""
+    if not (dest / "meta.json").is_file():
+        return None
+    old_path = dest / "results.json"
+    if not old_path.is_file():
+        if not force:
+            raise ShipError(f"{dest} holds a checkpoint without results.json, so the two cannot be compared; "
+                            "use --force to replace it anyway")
+        return f"{dest} (no recorded test)"
+    old_test = held_out_test(json.loads(old_path.read_text()), old_path)
+    old_config = yaml.safe_load((dest / "config.yaml").read_text()) if (dest / "config.yaml").is_file() else {}
+    episodes = [(c.get("test_seed"), t.get("episodes")) for c, t in ((old_config, old_test), (config, test))]
+    try:
+        command = json.loads((dest / "meta.json").read_text()).get("command") or "not recorded"
+    except (OSError, ValueError):
+        command = "not recorded"
+    replaced = f"{dest} ({describe_test(old_test)}; trained by `{command}`)"
+    if force:
+        return replaced
+    if episodes[0] != episodes[1]:
+        raise ShipError(f"{dest}: the shipped checkpoint was tested on {episodes[0][1]} episodes of seed "
+                        f"{episodes[0][0]} + i, {run} on {episodes[1][1]} of seed {episodes[1][0]} + i: not comparable; "
+                        "use --force to replace it anyway")
+    if test_score(test) < test_score(old_test):
+        raise ShipError(f"{run} is worse than the checkpoint shipped in {dest}: shipped {describe_test(old_test)}; "
+                        f"this run {describe_test(test)}; use --force to replace it anyway")
+    return replaced
+
+
+def ship(run: Path, dest: Path | None = None, force: bool = False, say: Callable[[str], None] = print) -> Path:
+    """Copy ``run``'s best checkpoint and records to ``dest`` (default: where ``evaluate.compare`` looks).
+
+    Refuses (``ShipError``) to replace a checkpoint with a better held-out test unless ``force``; ``say`` is told
+    what was replaced.
+    """
     config = yaml.safe_load(_read(run / "config.yaml"))
     results = json.loads(_read(run / "results.json"))
     meta = json.loads(_read(run / "best" / "meta.json"))
     _require(run / "best" / "model.pt")
+    try:
+        load_checkpoint(run / "best", method=config["method"])  # the hashes hold before anything is copied
+    except CheckpointError as error:
+        raise ShipError(str(error)) from None
+    test = held_out_test(results, run / "results.json")
     world = config["world"]
     dest = dest or default_checkpoint(config["method"], world["robots"], world["obstacles"], world["dynamics"])
+    replaced = _replacement(run, config, test, dest, force)
     dest.mkdir(parents=True, exist_ok=True)
     for name in SHIPPED_FILES:
         shutil.copyfile(run / "best" / name, dest / name)
     for name in ("config.yaml", "results.json", "versions.json"):
         shutil.copyfile(run / name, dest / name)
     (dest / "TRAINING.md").write_text(training_record(config, _read(run / "command.txt"), results, meta))
+    if replaced is not None:
+        say(f"replaced {replaced} with {run} ({describe_test(test)})")
     return dest
 
 
@@ -85,8 +160,14 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m toolkit.ship", description=__doc__.split("\n\n")[0])
     parser.add_argument("run", type=Path, help="a finished run folder of python -m toolkit.train")
     parser.add_argument("--dest", type=Path, help="target folder (default checkpoints/<method>/N<N>_K<K>_<dynamics>)")
+    parser.add_argument("--force", action="store_true",
+                        help="replace a shipped checkpoint even when this run's held-out test is worse")
     args = parser.parse_args(argv)
-    print(f"shipped {args.run} -> {ship(args.run, args.dest)}")
+    try:
+        dest = ship(args.run, args.dest, args.force)
+    except ShipError as error:
+        raise SystemExit(f"toolkit.ship: {error}") from None
+    print(f"shipped {args.run} -> {dest}")
 
 
 if __name__ == "__main__":

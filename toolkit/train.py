@@ -55,6 +55,7 @@ import yaml
 
 from envs.config import WorldConfig
 from envs.dynamics import DYNAMICS
+from envs.scenario import sample_scenarios
 from toolkit.checkpoint import (CheckpointError, atomic_write_text, json_safe, load_checkpoint, read_meta,
                                 save_checkpoint, versions)
 from toolkit.cppo import CPPOConfig, CPPOTrainer
@@ -226,10 +227,26 @@ def apply_override(config: dict[str, Any], assignment: str) -> None:
     node[path[-1]] = value
 
 
+def _misplaced(section: str, keys: Any, fields: Any, home: str) -> None:
+    """``SystemExit`` naming the keys of ``section`` that belong to the ``home`` section (``fields``)."""
+    wrong = sorted(k for k in keys if k in fields)
+    if wrong:
+        raise SystemExit(f"{section} config: {home} setting(s) given under {section}: {', '.join(wrong)}; use "
+                         + ", ".join(f"{home}.{k} (--set {home}.{k}=VALUE)" for k in wrong))
+
+
 def world_configs(config: dict[str, Any]) -> tuple[WorldConfig, WorldConfig]:
-    """(training world, evaluation world): the same world with the two safety modes."""
+    """(training world, evaluation world): the same world with the two safety modes.
+
+    World errors are reported as such (``world config: ...``): unknown or misplaced keys, bad values, and
+    robots and obstacles that do not fit in the workspace (checked by sampling one scenario).
+    """
+    world = copy.deepcopy(config["world"])
+    _misplaced("world", [k for k in world if k not in WorldConfig.__dataclass_fields__],
+               algo_class(config).__dataclass_fields__, "algo")
     try:
-        base = WorldConfig().replace(**copy.deepcopy(config["world"]))
+        base = WorldConfig().replace(**world)
+        sample_scenarios(base, np.random.default_rng(0), 1)
         return base.replace(safety=config["train_safety"]), base.replace(safety=config["eval_safety"])
     except (TypeError, ValueError) as error:
         raise SystemExit(f"world config: {error}") from None
@@ -247,6 +264,8 @@ def build_trainer(config: dict[str, Any], world: WorldConfig) -> Trainer:
     """The run's trainer (``TRAINERS[config["algorithm"]]``) for the training world."""
     config_class = algo_class(config)
     trainer_class = TRAINERS[config["algorithm"]][1]
+    _misplaced("algo", [k for k in config["algo"] if k not in config_class.__dataclass_fields__],
+               WorldConfig.__dataclass_fields__, "world")
     try:
         return trainer_class(config_class.from_dict(config["algo"]), world)
     except (TypeError, ValueError) as error:
@@ -276,7 +295,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--num-envs", type=int, help="B, environments stepped together")
     parser.add_argument("--time-limit", type=float, help="stop training after this many minutes (then save and test)")
     parser.add_argument("--no-progress", action="store_true", help="no tqdm bar")
-    return parser.parse_args(argv)
+    args = parser.parse_args(argv)
+    if args.timesteps is not None and args.timesteps < 1:
+        parser.error(f"--timesteps must be a positive number of environment transitions, got {args.timesteps}")
+    if args.time_limit is not None and not args.time_limit > 0:
+        parser.error(f"--time-limit must be a positive number of minutes, got {args.time_limit}")
+    return args
 
 
 def resolve_config(args: argparse.Namespace) -> tuple[dict[str, Any], Path]:
@@ -313,6 +337,9 @@ def resolve_config(args: argparse.Namespace) -> tuple[dict[str, Any], Path]:
             config[key] = getattr(args, flag)
     for assignment in args.overrides:
         apply_override(config, assignment)
+    timesteps = config.get("timesteps")
+    if not isinstance(timesteps, int) or isinstance(timesteps, bool) or timesteps < 1:
+        raise SystemExit(f"timesteps: must be a positive number of environment transitions, got {timesteps!r}")
     defaults = WorldConfig()
     try:
         key = ConfigKey.of({"robots": defaults.robots, "obstacles": defaults.obstacles, "dynamics": defaults.dynamics,
@@ -480,9 +507,9 @@ class Run:
         t = self.trainer
         due = {"eval": _next_multiple(t.steps, c["eval_every"]), "save": _next_multiple(t.steps, c["checkpoint_every"]),
                "log": _next_multiple(t.steps, c["log_every"])}
-        bar = tqdm(total=total, initial=t.steps, unit="step", unit_scale=True, disable=not self.progress,
+        bar = tqdm(total=total, initial=min(t.steps, total), unit="step", unit_scale=True, disable=not self.progress,
                    mininterval=1.0 if sys.stderr.isatty() else 30.0, dynamic_ncols=True)
-        state = {"shown": t.steps, "limited": False}
+        state = {"shown": min(t.steps, total), "limited": False}
         deadline = None if time_limit_s is None else time.perf_counter() + time_limit_s
 
         class TimeLimit(Exception):
@@ -490,8 +517,8 @@ class Run:
 
         def hook(trainer: Any) -> None:
             steps = trainer.steps
-            bar.update(steps - state["shown"])
-            state["shown"] = steps
+            bar.update(min(steps, total) - state["shown"])  # a last batched step may pass the total: keep it
+            state["shown"] = min(steps, total)
             if steps >= due["log"]:
                 self.log_training()
                 due["log"] = _next_multiple(steps, c["log_every"])
