@@ -5,6 +5,16 @@ Between two steps every robot moves on the straight segment ``x(t) -> x(t) + v d
 distance over the step has a closed form. These checks are exact for that motion, not sampled.
 Shapes: ``B`` environments, ``N`` robots, ``K`` obstacles. The kernels are compiled with numba and
 loop over environments and robots in machine code; one code path serves B = 1 and B = 4,096.
+
+Contact tolerance. ``CONTACT_TOLERANCE`` (1 um) is the one numerical tolerance of contact, shared by
+the three places that decide it: the safety projection inflates every combined radius by it (a pair
+within it of the contact distance is *touching*: its velocity obstacle is the half-plane of separating
+and tangential relative velocities), the braking fallback keeps every pair at or above the contact
+distance and brakes only motions that reduce a gap there (``env_conflicts``: a touching pair may always
+move apart), and the contact check counts a collision only when a gap drops more than the tolerance
+below the margin (``env_contacts``). Floating-point rounding of the position update (about 1e-16 m a
+step) therefore never accumulates into a counted collision, and a pair that rounding left a hair
+inside the contact distance is never frozen there.
 """
 
 from __future__ import annotations
@@ -14,6 +24,9 @@ from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+
+CONTACT_TOLERANCE = 1e-6
+"""m: gaps within this below the collision margin count as touching, not as a collision (module docstring)."""
 
 
 class Contacts(NamedTuple):
@@ -64,12 +77,12 @@ def min_distance_along(px: float, py: float, dx: float, dy: float) -> float:
 
 @njit(cache=True)
 def env_contacts(b: int, positions: np.ndarray, displacements: np.ndarray, obstacle_centres: np.ndarray,
-                 obstacle_radii: np.ndarray, robot_radius: float, margin: float, bound: float,
+                 obstacle_radii: np.ndarray, robot_radius: float, margin: float, bound: float, tolerance: float,
                  robot_robot: np.ndarray, robot_obstacle: np.ndarray, robot_wall: np.ndarray) -> None:
     """Fill environment ``b``'s rows of the three contact arrays (see ``swept_contacts``)."""
     n, k = positions.shape[1], obstacle_centres.shape[1]
-    pair = 2.0 * robot_radius + margin
-    wall = robot_radius + margin
+    pair = 2.0 * robot_radius + margin - tolerance
+    wall = robot_radius + margin - tolerance
     for i in range(n):
         xi, yi = positions[b, i, 0], positions[b, i, 1]
         ux, uy = displacements[b, i, 0], displacements[b, i, 1]
@@ -87,12 +100,43 @@ def env_contacts(b: int, positions: np.ndarray, displacements: np.ndarray, obsta
 
 
 @njit(cache=True)
+def env_conflicts(b: int, positions: np.ndarray, displacements: np.ndarray, obstacle_centres: np.ndarray,
+                  obstacle_radii: np.ndarray, robot_radius: float, margin: float, bound: float,
+                  robot_robot: np.ndarray, robot_obstacle: np.ndarray, robot_wall: np.ndarray) -> None:
+    """Fill environment ``b``'s rows with the *conflicts* of the step, what the braking fallback stops.
+
+    A pair conflicts when its minimum distance during the step is below the contact distance (``2R +
+    margin``, ``R + r + margin``, ``R + margin`` from the wall) *and* below its distance at the start of
+    the step: a motion that does not reduce the gap (apart, tangential, or none) never conflicts, so a
+    pair already touching may always separate, and a pair of robots that do not move cannot conflict.
+    """
+    n, k = positions.shape[1], obstacle_centres.shape[1]
+    pair = 2.0 * robot_radius + margin
+    wall = robot_radius + margin
+    for i in range(n):
+        xi, yi = positions[b, i, 0], positions[b, i, 1]
+        ux, uy = displacements[b, i, 0], displacements[b, i, 1]
+        robot_robot[b, i, i] = False
+        for j in range(i + 1, n):
+            px, py = positions[b, j, 0] - xi, positions[b, j, 1] - yi
+            d = min_distance_along(px, py, displacements[b, j, 0] - ux, displacements[b, j, 1] - uy)
+            robot_robot[b, i, j] = robot_robot[b, j, i] = d < pair and d < math.sqrt(px * px + py * py)
+        for o in range(k):
+            px, py = xi - obstacle_centres[b, o, 0], yi - obstacle_centres[b, o, 1]
+            d = min_distance_along(px, py, ux, uy)
+            robot_obstacle[b, i, o] = d < wall + obstacle_radii[b, o] and d < math.sqrt(px * px + py * py)
+        start = max(abs(xi), abs(yi))
+        reach = max(start, abs(xi + ux), abs(yi + uy))
+        robot_wall[b, i] = bound - reach < wall and reach > start
+
+
+@njit(cache=True)
 def _swept_contacts(positions: np.ndarray, displacements: np.ndarray, obstacle_centres: np.ndarray,
-                    obstacle_radii: np.ndarray, robot_radius: float, margin: float, bound: float,
+                    obstacle_radii: np.ndarray, robot_radius: float, margin: float, bound: float, tolerance: float,
                     robot_robot: np.ndarray, robot_obstacle: np.ndarray, robot_wall: np.ndarray) -> None:
     for b in range(positions.shape[0]):
         env_contacts(b, positions, displacements, obstacle_centres, obstacle_radii, robot_radius, margin, bound,
-                     robot_robot, robot_obstacle, robot_wall)
+                     tolerance, robot_robot, robot_obstacle, robot_wall)
 
 
 def empty_contacts(batch: int, robots: int, obstacles: int) -> Contacts:
@@ -102,16 +146,18 @@ def empty_contacts(batch: int, robots: int, obstacles: int) -> Contacts:
 
 
 def swept_contacts(positions: np.ndarray, displacements: np.ndarray, obstacle_centres: np.ndarray,
-                   obstacle_radii: np.ndarray, robot_radius: float, margin: float, bound: float) -> Contacts:
-    """Pairs whose surface gap drops below ``margin`` at any instant of the straight-line step.
+                   obstacle_radii: np.ndarray, robot_radius: float, margin: float, bound: float,
+                   tolerance: float = CONTACT_TOLERANCE) -> Contacts:
+    """Pairs whose surface gap drops below ``margin - tolerance`` at any instant of the straight-line step.
 
     ``positions``, ``displacements`` ``(B, N, 2)`` m; ``obstacle_centres`` ``(B, K, 2)``; ``obstacle_radii``
     ``(B, K)``. Robot pairs collide below ``2R + margin``, robot/obstacle below ``R + r + margin``,
-    robot/wall when the centre comes within ``R + margin`` of the boundary.
+    robot/wall when the centre comes within ``R + margin`` of the boundary, each less ``tolerance`` (m,
+    default ``CONTACT_TOLERANCE``: gaps within it count as touching, see the module docstring).
     """
     b, n, _ = positions.shape
     contacts = empty_contacts(b, n, obstacle_centres.shape[1])
     _swept_contacts(np.ascontiguousarray(positions, dtype=np.float64), np.ascontiguousarray(displacements, dtype=np.float64),
                     np.ascontiguousarray(obstacle_centres, dtype=np.float64), np.ascontiguousarray(obstacle_radii, dtype=np.float64),
-                    float(robot_radius), float(margin), float(bound), *contacts)
+                    float(robot_radius), float(margin), float(bound), float(tolerance), *contacts)
     return contacts

@@ -22,6 +22,28 @@ def _require(condition: bool, name: str, message: str) -> None:
         raise ValueError(f"{name}: {message}")
 
 
+def _is_int(value: Any) -> bool:
+    """An integer, not a bool (``True`` is not a count)."""
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_real(value: Any) -> bool:
+    """A real number, not a bool."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _nested(name: str, kind: type, value: Any) -> Any:
+    """A nested config of type ``kind``: kept if it is one, built from a mapping, else ValueError naming ``name``."""
+    if isinstance(value, kind):
+        return value
+    if isinstance(value, Mapping):
+        valid = [f.name for f in dataclasses.fields(kind)]
+        unknown = sorted(set(value) - set(valid))
+        _require(not unknown, name, f"unknown key(s) {unknown}; valid: {valid}")
+        return kind(**value)
+    raise ValueError(f"{name}: expected a {kind.__name__} or a mapping of its fields, got {type(value).__name__}")
+
+
 @dataclass(frozen=True)
 class RewardConfig:
     """The paper's experimental reward ``r = l_D r_D + l_r r_r + l_C r_C`` plus optional sparse terms.
@@ -100,20 +122,23 @@ class WorldConfig:
     def __post_init__(self) -> None:
         from envs.dynamics import DYNAMICS  # local import: dynamics modules import this one
 
-        _require(isinstance(self.robots, int) and self.robots >= 1, "robots", f"must be an int >= 1, got {self.robots!r}")
-        _require(isinstance(self.obstacles, int) and self.obstacles >= 0, "obstacles", f"must be an int >= 0, got {self.obstacles!r}")
+        for name, kind in (("reward", RewardConfig), ("velocity_obstacle", VelocityObstacleConfig)):
+            object.__setattr__(self, name, _nested(name, kind, getattr(self, name)))
+        _require(_is_int(self.robots) and self.robots >= 1, "robots", f"must be an int >= 1, got {self.robots!r}")
+        _require(_is_int(self.obstacles) and self.obstacles >= 0, "obstacles", f"must be an int >= 0, got {self.obstacles!r}")
         _require(isinstance(self.dynamics, str) and self.dynamics in DYNAMICS, "dynamics",
                  f"unknown {self.dynamics!r}; valid: {sorted(DYNAMICS)}")
         _require(self.safety in SAFETY_MODES, "safety", f"unknown {self.safety!r}; valid: {list(SAFETY_MODES)}")
-        _require(isinstance(self.episode_length, int) and self.episode_length >= 1, "episode_length", "must be an int >= 1")
+        _require(_is_int(self.episode_length) and self.episode_length >= 1, "episode_length",
+                 f"must be an int >= 1, got {self.episode_length!r}")
         positive = ("bound", "robot_radius", "sensing_radius", "dt", "mass", "inertia", "max_force", "max_torque",
                     "max_speed", "max_angular_speed", "coverage_threshold")
         for name in positive:
             value = getattr(self, name)
-            _require(isinstance(value, (int, float)) and math.isfinite(value) and value > 0, name, f"must be finite and > 0, got {value!r}")
+            _require(_is_real(value) and math.isfinite(value) and value > 0, name, f"must be finite and > 0, got {value!r}")
         for name in ("obstacle_radius", "goal_radius", "force_noise_std", "collision_margin", "spawn_clearance"):
             value = getattr(self, name)
-            _require(isinstance(value, (int, float)) and math.isfinite(value) and value >= 0, name, f"must be finite and >= 0, got {value!r}")
+            _require(_is_real(value) and math.isfinite(value) and value >= 0, name, f"must be finite and >= 0, got {value!r}")
         _require(self.robot_radius + self.collision_margin < self.bound, "robot_radius", "robot does not fit in the workspace")
         # One step must not carry two robots through the sensing range: the safety layer only sees
         # entities within it (see envs/velocity_obstacle/ and envs/safety.py).

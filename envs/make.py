@@ -17,7 +17,7 @@ from gymnasium import spaces
 
 from envs.config import WorldConfig
 from envs.scenario import Scenario
-from envs.world import World
+from envs.world import World, as_array
 
 RESET_OPTIONS: tuple[str, ...] = ("scenario",)
 RENDER_MODES: tuple[str, ...] = ("rgb_array",)
@@ -86,10 +86,10 @@ def world_actions(joint_actions: Any, world: World, batched: bool) -> np.ndarray
 
     Checks the shape only; ``World.step`` checks dtype and finiteness and clips to [-1, 1].
     """
-    array = np.asarray(joint_actions)
     robots = world.config.robots
     width = robots * world.action_dim
     expected = (world.num_envs, width) if batched else (width,)
+    array = as_array(joint_actions, "actions", expected)
     if array.shape != expected:
         raise ValueError(f"actions: expected shape {expected} (robots={robots} x {world.config.dynamics} "
                          f"action_dim={world.action_dim}), got {array.shape}")

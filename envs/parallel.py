@@ -15,6 +15,7 @@ from pettingzoo import ParallelEnv
 
 from envs.config import WorldConfig
 from envs.make import RENDER_MODES, SingleWorldFacade, float_box, observation_limit, scenario_from_options
+from envs.world import as_array
 
 
 class ParallelNavEnv(SingleWorldFacade, ParallelEnv):
@@ -60,10 +61,11 @@ class ParallelNavEnv(SingleWorldFacade, ParallelEnv):
         if missing or extra:
             raise ValueError(f"actions: need exactly one per live agent; missing {missing}, unknown {extra}")
         shape = self._action_spaces[self.agents[0]].shape
-        for agent in self.agents:
-            if np.shape(actions[agent]) != shape:
-                raise ValueError(f"actions[{agent!r}]: expected shape {shape}, got {np.shape(actions[agent])}")
-        result = self.world.step(np.stack([np.asarray(actions[agent]) for agent in self.agents])[None])
+        per_agent = {agent: as_array(actions[agent], f"actions[{agent!r}]", shape) for agent in self.agents}
+        for agent, action in per_agent.items():
+            if action.shape != shape:
+                raise ValueError(f"actions[{agent!r}]: expected shape {shape}, got {action.shape}")
+        result = self.world.step(np.stack([per_agent[agent] for agent in self.agents])[None])
         agents = self.agents
         reward = float(result.rewards[0])
         terminated, truncated = bool(result.terminated[0]), bool(result.truncated[0])

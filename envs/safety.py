@@ -2,21 +2,28 @@
 
 Guarantee. For every dynamics model, with ``safety`` set to ``"min"`` or ``"sigmoid"``, no two
 entities (robot/robot, robot/obstacle, robot/wall) ever come closer than the collision margin
-``delta`` at any instant, whatever the policy outputs. The argument:
+``delta`` at any instant, whatever the policy outputs, up to the contact tolerance ``tau``
+(``envs.collision.CONTACT_TOLERANCE``, 1 um, which absorbs the rounding of the position update). The
+argument:
 
 1. Motion between steps is a straight segment per robot (``x(t+1) = x(t) + v dt``, see
    ``envs/dynamics/base.py``), so every pairwise distance over a step has an exact closed form
    (``envs/collision.py``).
 2. The projection (``envs/velocity_obstacle/``) moves each commanded velocity out of the
-   velocity obstacles of the entities it senses. It assumes neighbours keep their current velocity,
-   which simultaneous decisions break, and the sigmoid projection is smooth, not exact; so it only
-   makes the next step unlikely to need the fallback.
-3. Fallback: the joint motion of all robots is checked exactly over the step. Every *moving* robot in
-   a pair that would come closer than the margin is stopped, and the check repeats. A stopped robot
-   stays where it is, and the state at the start of the step is collision-free (induction base: the
-   scenario validation; step: this argument), so a pair of two stopped robots, or a stopped robot and
-   a static obstacle or wall, cannot conflict. Each round therefore stops at least one more robot, and
-   after at most ``N`` rounds no conflict remains: in the worst case all robots hold still.
+   velocity obstacles of the entities it senses, their combined radii inflated by ``tau``. It assumes
+   neighbours keep their current velocity, which simultaneous decisions break, and the sigmoid
+   projection is smooth, not exact; so it only makes the next step unlikely to need the fallback.
+3. Fallback: the joint motion of all robots is checked exactly over the step. A pair *conflicts* when
+   its distance during the step drops below the contact distance and below its distance at the start
+   of the step (``envs.collision.env_conflicts``): motions that do not reduce a gap never conflict, so a
+   pair already touching may always move apart. Every *moving* robot in a conflicting pair is stopped,
+   and the check repeats. A stopped robot stays where it is, so a pair of two stopped robots, or a
+   stopped robot and a static obstacle or wall, reduces no gap and cannot conflict, whatever the start
+   state. Each round therefore stops at least one more robot, and after at most ``N`` rounds no
+   conflict remains: in the worst case all robots hold still. By induction (base: the scenario
+   validation), every gap stays at or above the margin as computed; what the floating-point update of
+   the positions loses (about 1e-16 m a step) stays far inside ``tau``, below which alone a collision
+   is counted, and never freezes a pair, since moving apart stays allowed.
 4. Non-holonomic robots brake by setting their forward speed to zero; turning in place sweeps no area.
 5. Models of bounded acceleration (the double integrator) can only reach a box of velocities around
    their current one (``Command.bounds``). A projected velocity is clipped into that box before the
@@ -36,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from envs.collision import Contacts, empty_contacts, env_contacts, swept_contacts
+from envs.collision import CONTACT_TOLERANCE, Contacts, empty_contacts, env_conflicts, env_contacts, swept_contacts
 from envs.config import WorldConfig
 from envs.dynamics.base import clip_to_bounds
 from envs.velocity_obstacle import project_world
@@ -77,7 +84,7 @@ class SafetyLayer:
         # robots is moved back onto their feasible line (v . d) d there as well.
         result = project_world(positions, current_velocities, commanded, direction, obstacle_centres, obstacle_radii,
                                c.robot_radius, c.collision_margin, c.bound, c.sensing_radius, c.velocity_obstacle,
-                               c.max_speed, c.safety)
+                               c.max_speed, c.safety, inflation=CONTACT_TOLERANCE)
         velocity = result.velocity
         if bounds is not None:  # only projected velocities can leave the box: the command itself is reachable
             velocity = np.where(result.projected[..., None], clip_to_bounds(velocity, bounds, c.max_speed), velocity)
@@ -96,7 +103,7 @@ class SafetyLayer:
         """Stop moving robots whose swept motion conflicts until none does (at most ``N`` rounds).
 
         Returns the velocities, which robots were braked ``(B, N)``, and the swept contacts of the
-        returned velocities (checked, not assumed: all False unless the start state was in contact).
+        returned velocities (checked, not assumed: all False, since no gap is reduced below the margin).
         """
         c = self.config
         b, n, _ = positions.shape
@@ -107,21 +114,22 @@ class SafetyLayer:
         _brake_conflicts(np.ascontiguousarray(positions, dtype=np.float64), velocity, displacements,
                          np.ascontiguousarray(obstacle_centres, dtype=np.float64),
                          np.ascontiguousarray(obstacle_radii, dtype=np.float64), c.robot_radius,
-                         c.collision_margin, c.bound, braked, *contacts)
+                         c.collision_margin, c.bound, CONTACT_TOLERANCE, braked, *contacts)
         return velocity, braked, contacts
 
 
 @njit(cache=True)
 def _brake_conflicts(positions: np.ndarray, velocity: np.ndarray, displacements: np.ndarray,
                      obstacle_centres: np.ndarray, obstacle_radii: np.ndarray, robot_radius: float, margin: float,
-                     bound: float, braked: np.ndarray, robot_robot: np.ndarray, robot_obstacle: np.ndarray,
-                     robot_wall: np.ndarray) -> None:
-    """Per environment: check the joint step, stop every moving robot in a conflict, repeat (N + 1 checks)."""
+                     bound: float, tolerance: float, braked: np.ndarray, robot_robot: np.ndarray,
+                     robot_obstacle: np.ndarray, robot_wall: np.ndarray) -> None:
+    """Per environment: check the joint step for conflicts, stop every moving robot in one, repeat (at most
+    N + 1 checks); then fill the contact arrays with the swept contacts of the final motion."""
     n, k = positions.shape[1], obstacle_centres.shape[1]
     for b in range(positions.shape[0]):
         for _ in range(n + 1):
-            env_contacts(b, positions, displacements, obstacle_centres, obstacle_radii, robot_radius, margin, bound,
-                         robot_robot, robot_obstacle, robot_wall)
+            env_conflicts(b, positions, displacements, obstacle_centres, obstacle_radii, robot_radius, margin, bound,
+                          robot_robot, robot_obstacle, robot_wall)
             stopped = False
             for i in range(n):
                 if displacements[b, i, 0] == 0.0 and displacements[b, i, 1] == 0.0:
@@ -138,3 +146,5 @@ def _brake_conflicts(positions: np.ndarray, velocity: np.ndarray, displacements:
                     stopped = True
             if not stopped:
                 break
+        env_contacts(b, positions, displacements, obstacle_centres, obstacle_radii, robot_radius, margin, bound,
+                     tolerance, robot_robot, robot_obstacle, robot_wall)

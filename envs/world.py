@@ -50,8 +50,10 @@ class World:
     """
 
     def __init__(self, config: WorldConfig | None = None, num_envs: int = 1, seed: int | None = None) -> None:
-        if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        if not isinstance(num_envs, (int, np.integer)) or isinstance(num_envs, bool) or num_envs < 1:
             raise ValueError(f"num_envs: must be an int >= 1, got {num_envs!r}")
+        if config is not None and not isinstance(config, WorldConfig):
+            raise TypeError(f"config: expected a WorldConfig, got {type(config).__name__}")
         self.config = config or WorldConfig()
         self.num_envs = int(num_envs)
         self.dynamics = make_dynamics(self.config)
@@ -100,6 +102,11 @@ class World:
             scenarios.validate(self.config)
         if noise_keys is None:
             noise_keys = splitmix64(self._rng.integers(0, 2**63, ids.size, dtype=np.uint64))
+        else:
+            noise_keys = np.asarray(noise_keys)
+            if noise_keys.dtype.kind not in "iu" or noise_keys.size != ids.size:
+                raise ValueError(f"noise_keys: expected {ids.size} integer keys (one per environment reset), "
+                                 f"got shape {noise_keys.shape} of dtype {noise_keys.dtype}")
         self.positions[ids] = scenarios.starts
         self.headings[ids] = scenarios.start_headings
         self.velocities[ids] = 0.0
@@ -150,7 +157,7 @@ class World:
 
     def _validated(self, actions: Any) -> np.ndarray:
         expected = (self.num_envs, self.config.robots, self.action_dim)
-        array = np.asarray(actions)
+        array = as_array(actions, "actions", expected)
         if array.dtype.kind not in "fiu":
             raise TypeError(f"actions: expected a real numeric array, got dtype {array.dtype}")
         if array.shape != expected:
@@ -230,6 +237,16 @@ class World:
         """The current episodes' scenarios (start poses are the current poses)."""
         return Scenario(self.positions.copy(), self.headings.copy(), self.goals.copy(),
                         self.obstacle_centres.copy(), self.obstacle_radii.copy())
+
+
+def as_array(value: Any, name: str, expected: tuple[int, ...]) -> np.ndarray:
+    """``np.asarray(value)``, with ragged nested sequences reported as a ValueError naming ``name`` and the
+    ``expected`` shape (numpy's own message names neither)."""
+    try:
+        return np.asarray(value)
+    except ValueError:
+        raise ValueError(f"{name}: ragged nested sequences (rows of different lengths); expected a rectangular "
+                         f"array of shape {expected}") from None
 
 
 def episode_keys(seed: int, count: int) -> np.ndarray:

@@ -1,7 +1,9 @@
 """An independent swept-collision audit with python-fcl, for tests.
 
-Robots and obstacles are spheres in the z = 0 plane, each inflated by half the collision margin so
-that two shapes touch exactly when their surface gap reaches delta. Each step's straight-line motion
+Robots and obstacles are spheres in the z = 0 plane, each inflated by half the collision margin less
+the world's contact tolerance (``envs.collision.CONTACT_TOLERANCE``, 1 um: gaps within it of delta are
+touching, not colliding, so that floating-point rounding is not counted), so that two shapes touch
+exactly when their surface gap reaches delta - tolerance. Each step's straight-line motion
 is checked with fcl's continuous collision (exact for spheres with the default request). A cheap
 axis-aligned box test of the swept disks only decides which pairs to hand to fcl.
 """
@@ -11,6 +13,8 @@ from __future__ import annotations
 import fcl
 import numpy as np
 
+from envs.collision import CONTACT_TOLERANCE
+
 
 def _transform(xy: np.ndarray) -> fcl.Transform:
     return fcl.Transform(np.array([xy[0], xy[1], 0.0]))
@@ -19,8 +23,8 @@ def _transform(xy: np.ndarray) -> fcl.Transform:
 class SweptAudit:
     """Counts colliding pairs in the swept motion between consecutive world snapshots."""
 
-    def __init__(self, robot_radius: float, margin: float, bound: float) -> None:
-        self.robot_radius, self.margin, self.bound = robot_radius, margin, bound
+    def __init__(self, robot_radius: float, margin: float, bound: float, tolerance: float = CONTACT_TOLERANCE) -> None:
+        self.robot_radius, self.margin, self.bound = robot_radius, margin - tolerance, bound
         self.request = fcl.ContinuousCollisionRequest()
         self.collisions = 0
 

@@ -1,7 +1,9 @@
 """The safety promise: with safety on, no collision at any instant, whatever the actions.
 
 Audited independently with python-fcl continuous collision on the swept motion of every step
-(``tests/audit.py``), for random and adversarial actions, holonomic and unicycle robots.
+(``tests/audit.py``), for random and adversarial actions, holonomic and unicycle robots (the double
+integrator in ``tests/test_dynamics.py``); touching pairs neither creep inside the contact distance nor
+freeze there (packed scenes, every model).
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ import numpy as np
 import pytest
 
 from envs.config import WorldConfig
+from envs.dynamics import DYNAMICS
 from envs.world import World
 from tests.audit import SweptAudit
 
@@ -93,3 +96,106 @@ def test_world_collision_count_agrees_with_fcl_without_safety() -> None:
         contacts = world.step(adversarial_actions(world, rng)).contacts
         for b in range(world.num_envs):
             assert audit.step(before[b], world.positions[b], world.obstacle_centres[b], world.obstacle_radii[b]) == contacts[b]
+
+
+# --- touching pairs: no rounding creep, no deadlock -------------------------------------------------
+def touching_pair(dynamics: str, safety: str = "min") -> World:
+    """Two robots a hair inside the contact distance (``nextafter(2R + delta, 0)``), as rounding leaves them."""
+    config = WorldConfig(robots=2, obstacles=0, dynamics=dynamics, safety=safety)
+    world = World(config, num_envs=1, seed=0)
+    world.reset()
+    world.positions[0] = [[0.0, 0.0], [np.nextafter(config.contact_distance, 0.0), 0.0]]
+    world.headings[0] = [np.pi, 0.0]
+    world.velocities[:] = 0.0
+    world.angular_velocities[:] = 0.0
+    world.refresh()
+    return world
+
+
+def drive(world: World, velocity: np.ndarray, heading: np.ndarray | None = None) -> np.ndarray:
+    """Actions of the world's own inverse law toward ``velocity`` ``(B, N, 2)`` (heading kept unless given)."""
+    heading = world.headings if heading is None else heading
+    return world.dynamics.inverse(world.headings, world.angular_velocities, world.velocities, velocity, heading)
+
+
+@pytest.mark.parametrize("dynamics", sorted(DYNAMICS))
+def test_a_touching_pair_may_always_move_apart(dynamics: str) -> None:
+    world = touching_pair(dynamics)
+    for _ in range(10):
+        result = world.step(drive(world, np.array([[[0.0, 0.0], [0.3, 0.0]]])))
+        assert not result.braked.any() and result.collisions.sum() == 0
+    gap = np.linalg.norm(world.positions[0, 1] - world.positions[0, 0]) - world.config.contact_distance
+    assert gap > 0.1  # it left
+
+
+@pytest.mark.parametrize("dynamics", sorted(DYNAMICS))
+def test_a_touching_pair_cannot_press_closer(dynamics: str) -> None:
+    world = touching_pair(dynamics)
+    start = np.linalg.norm(world.positions[0, 1] - world.positions[0, 0])
+    for _ in range(30):
+        result = world.step(drive(world, np.array([[[0.3, 0.0], [-0.3, 0.0]]])))
+        assert result.collisions.sum() == 0
+        assert np.linalg.norm(world.positions[0, 1] - world.positions[0, 0]) >= start - 1e-15
+
+
+def test_contacts_count_below_the_shared_tolerance_only() -> None:
+    """Gaps within ``CONTACT_TOLERANCE`` of the margin are touching; the projection inflates by the same amount."""
+    import inspect
+
+    from envs.collision import CONTACT_TOLERANCE, swept_contacts
+    from envs.velocity_obstacle import disk_and_wall_obstacles, project_world
+
+    pair = WorldConfig().contact_distance
+    still = np.zeros((1, 2, 2))
+    none = (np.zeros((1, 0, 2)), np.zeros((1, 0)), 0.05, 0.01, 1.0)
+    for depth, counted in ((0.0, False), (1e-12, False), (0.5 * CONTACT_TOLERANCE, False), (2 * CONTACT_TOLERANCE, True)):
+        positions = np.array([[[0.0, 0.0], [pair - depth, 0.0]]])
+        assert swept_contacts(positions, still, *none).robot_robot[0, 0, 1] == counted
+    for function in (project_world, disk_and_wall_obstacles):
+        assert inspect.signature(function).parameters["inflation"].default == CONTACT_TOLERANCE
+
+
+def packed_world(dynamics: str, envs: int = 8, seed: int = 0) -> World:
+    """16 robots in a hexagonal patch at the contact distance (rounding leaves some pairs a hair inside)."""
+    config = WorldConfig(robots=16, obstacles=0, dynamics=dynamics, safety="min")
+    world = World(config, num_envs=envs, seed=seed)
+    world.reset()
+    pair = config.contact_distance
+    patch = np.array([[(j + 0.5 * (i % 2)) * pair, i * pair * np.sqrt(3) / 2] for i in range(4) for j in range(4)])
+    patch -= patch.mean(axis=0)
+    rng = np.random.default_rng(seed)
+    for b in range(envs):
+        angle = rng.uniform(0, 2 * np.pi)
+        rotation = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+        world.positions[b] = patch @ rotation.T + rng.uniform(-0.3, 0.3, 2)
+    world.velocities[:] = 0.0
+    world.refresh()
+    return world
+
+
+def robot_gaps(world: World) -> np.ndarray:
+    """Surface gaps beyond the margin of every robot pair ``(B, N, N)`` (inf on the diagonal)."""
+    n = world.config.robots
+    distance = np.linalg.norm(world.positions[:, :, None] - world.positions[:, None], axis=-1)
+    return distance - world.config.contact_distance + np.where(np.eye(n, dtype=bool), np.inf, 0.0)
+
+
+@pytest.mark.parametrize("dynamics", sorted(DYNAMICS))
+def test_packed_scene_ramming_counts_no_collision_and_freezes_no_pair(dynamics: str) -> None:
+    world = packed_world(dynamics)
+    assert robot_gaps(world).min() < 0  # rounding put some pairs a hair inside the contact distance
+    rng = np.random.default_rng(1)
+    collisions, deepest = 0, 0.0
+    for _ in range(300):  # everyone rams the centre of the patch, with a random twist
+        centre = world.positions.mean(axis=1, keepdims=True)
+        inward = centre - world.positions
+        inward *= world.config.max_speed / np.linalg.norm(inward, axis=-1, keepdims=True)
+        collisions += int(world.step(drive(world, inward + rng.normal(0.0, 0.2, inward.shape))).collisions.sum())
+        deepest = min(deepest, robot_gaps(world).min())
+    assert collisions == 0
+    assert deepest > -1e-12  # rounding only: pressing pairs do not creep inside
+    for _ in range(20):  # then everyone is told to leave, radially: no pair may stay frozen in contact
+        outward = 0.5 * (world.positions - world.positions.mean(axis=1, keepdims=True))
+        collisions += int(world.step(drive(world, outward, np.arctan2(outward[..., 1], outward[..., 0]))).collisions.sum())
+    assert collisions == 0
+    assert robot_gaps(world).min() > 1e-3

@@ -150,8 +150,8 @@ def test_speed_limit_and_action_clipping() -> None:
     assert np.isclose(speeds.max(), world.config.max_speed)
 
 
-def test_dynamics_registry_lists_both_models() -> None:
-    assert {"holonomic", "unicycle"} <= set(DYNAMICS)
+def test_dynamics_registry_lists_the_models() -> None:
+    assert {"holonomic", "unicycle", "double_integrator"} <= set(DYNAMICS)
     with pytest.raises(ValueError, match="valid"):
         WorldConfig(dynamics="hovercraft")
     with pytest.raises(ValueError, match="valid"):
@@ -266,6 +266,60 @@ def test_bad_config_values_raise_naming_the_field() -> None:
             WorldConfig(**{field: value})
     with pytest.raises(TypeError, match="unknown world parameter"):
         WorldConfig().replace(speed=3)
+
+
+def test_nested_configs_given_as_dicts_are_converted_or_rejected_at_construction() -> None:
+    from envs.velocity_obstacle import VelocityObstacleConfig
+
+    config = WorldConfig(velocity_obstacle={"time_horizon": 1.0}, reward={"sparse": True})
+    assert config.velocity_obstacle == VelocityObstacleConfig(time_horizon=1.0) and config.reward.sparse
+    world = World(config, num_envs=2, seed=0)
+    world.reset()
+    world.step(np.zeros((2, 3, 3)))  # the dict used to fail only here
+    with pytest.raises(ValueError, match=r"velocity_obstacle: unknown key\(s\) \['horizon'\]"):
+        WorldConfig(velocity_obstacle={"horizon": 1.0})
+    with pytest.raises(ValueError, match="velocity_obstacle: expected a VelocityObstacleConfig"):
+        WorldConfig(velocity_obstacle=0.5)
+    with pytest.raises(ValueError, match="reward: unknown key"):
+        WorldConfig(reward={"bonus": 1.0})
+
+
+def test_booleans_are_not_counts() -> None:
+    for field in ("robots", "obstacles", "episode_length"):
+        with pytest.raises(ValueError, match=f"{field}: must be an int"):
+            WorldConfig(**{field: True})
+    with pytest.raises(ValueError, match="max_speed"):
+        WorldConfig(max_speed=True)
+    with pytest.raises(ValueError, match="num_envs"):
+        World(WorldConfig(), num_envs=True)
+
+
+def test_wrong_noise_keys_raise_naming_the_parameter() -> None:
+    world = World(WorldConfig(), num_envs=3, seed=0)
+    with pytest.raises(ValueError, match=r"noise_keys: expected 3 integer keys"):
+        world.reset(noise_keys=np.arange(2, dtype=np.uint64))
+    with pytest.raises(ValueError, match=r"noise_keys: expected 1 integer keys"):
+        world.reset(env_ids=[1], noise_keys=np.arange(3, dtype=np.uint64))
+    with pytest.raises(ValueError, match="noise_keys"):
+        world.reset(noise_keys=np.array([0.5, 1.5, 2.5]))
+    world.reset(noise_keys=np.arange(3, dtype=np.uint64))
+    np.testing.assert_array_equal(world.noise_keys, np.arange(3))
+
+
+def test_ragged_action_lists_raise_naming_the_parameter() -> None:
+    from envs import CentralizedNavEnv, parallel_env
+
+    world = make_world(num_envs=1)
+    with pytest.raises(ValueError, match=r"actions: ragged .* shape \(1, 3, 3\)"):
+        world.step([[[0, 0, 0], [0, 0], [0, 0, 0]]])
+    env = CentralizedNavEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"actions: ragged .* shape \(9,\)"):
+        env.step([0, 0, 0, [0, 0], 0, 0, 0, 0, 0])
+    parallel = parallel_env()
+    parallel.reset(seed=0)
+    with pytest.raises(ValueError, match=r"actions\['robot_0'\]: ragged"):
+        parallel.step({"robot_0": [0, [0, 1], 0], "robot_1": [0, 0, 0], "robot_2": [0, 0, 0]})
 
 
 def test_observation_layout_on_a_hand_made_state() -> None:

@@ -20,7 +20,8 @@ class VelocityObstacleConfig:
     def __post_init__(self) -> None:
         for field in fields(self):
             value = getattr(self, field.name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+                    and value > 0):
                 raise ValueError(f"{field.name}: must be finite and > 0, got {value!r}")
 
 

@@ -4,7 +4,10 @@ A world holds ``B`` environments of ``N`` disk robots, ``K`` static disk obstacl
 ``[-bound, bound]^2``. Each robot's VOs follow one set of slot rules (``_world_cone``, ``_world_wall``),
 used both by ``disk_and_wall_obstacles`` (which materialises a ``VelocityObstacles`` batch, for tests,
 figures and planners) and by ``project_world`` (which fills each robot's scratch straight from the world
-state inside the kernel and projects its command, giving the same bits).
+state inside the kernel and projects its command, giving the same bits). Both inflate every combined
+radius (and shrink every wall clearance) by ``inflation``, by default the world's contact tolerance
+``envs.collision.CONTACT_TOLERANCE``: a pair within it of the contact distance is touching, and its VO
+is the half-plane of separating and tangential velocities.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ import math
 
 import numpy as np
 
+from envs.collision import CONTACT_TOLERANCE
 from envs.velocity_obstacle.batch import ProjectionResult, VelocityObstacleConfig, VelocityObstacles
 from envs.velocity_obstacle.geometry import _helper, _inlined, _kernel, _put_cone, _put_wall
 from envs.velocity_obstacle.projection import _MIN, _MODES, _project_row, _scratch
@@ -196,7 +200,7 @@ def _check_world_scalars(robot_radius: float, margin: float, bound: float, sensi
 
 def disk_and_wall_obstacles(positions: np.ndarray, velocities: np.ndarray, obstacle_centres: np.ndarray,
                             obstacle_radii: np.ndarray, robot_radius: float, margin: float, bound: float,
-                            sensing_radius: float, time_horizon: float, inflation: float = 1e-6) -> VelocityObstacles:
+                            sensing_radius: float, time_horizon: float, inflation: float = CONTACT_TOLERANCE) -> VelocityObstacles:
     """VOs of B worlds with N disk robots, K static disk obstacles and the walls of ``[-bound, bound]^2``.
 
     ``positions``/``velocities`` ``(B, N, 2)`` m, m/s; ``obstacle_centres`` ``(B, K, 2)`` m;
@@ -244,7 +248,7 @@ def _world_arrays(positions: np.ndarray, velocities: np.ndarray, obstacle_centre
 def project_world(positions: np.ndarray, velocities: np.ndarray, commanded: np.ndarray, direction: np.ndarray | None,
                   obstacle_centres: np.ndarray, obstacle_radii: np.ndarray, robot_radius: float, margin: float,
                   bound: float, sensing_radius: float, config: VelocityObstacleConfig,
-                  max_speed: float | np.ndarray, mode: str, inflation: float = 1e-6) -> ProjectionResult:
+                  max_speed: float | np.ndarray, mode: str, inflation: float = CONTACT_TOLERANCE) -> ProjectionResult:
     """Fused VO construction and projection for B worlds of N robots: the env's safety-layer entry point.
 
     Same as ``disk_and_wall_obstacles(positions, velocities, obstacle_centres, obstacle_radii,
