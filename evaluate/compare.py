@@ -86,7 +86,7 @@ def per_episode(result: EvaluationResult, dt: float) -> dict[str, list[Any]]:
             "brakes": [int(b) for b in result.brakes]}
 
 
-def summarize(result: EvaluationResult, dt: float, robots: int | None = None) -> dict[str, Any]:
+def summarize(result: EvaluationResult, dt: float, robots: int) -> dict[str, Any]:
     """The stable per-method record of the JSON output (``dt``: the world's step length, s; ``robots`` per
     episode, for the braked and projected shares of robot-steps)."""
     times = result.time_to_goal[result.success]
@@ -101,7 +101,7 @@ def summarize(result: EvaluationResult, dt: float, robots: int | None = None) ->
     successes = int(result.success.sum())
     success_ci = wilson_interval(successes, result.episodes)
     time_ci = bootstrap_mean_interval(times)
-    robot_steps = max(1, int(result.steps.sum()) * (robots or 1))
+    robot_steps = max(1, int(result.steps.sum()) * robots)
     return {
         "episodes": result.episodes,
         "successes": successes,
