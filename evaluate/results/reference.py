@@ -1,0 +1,248 @@
+"""Reference rows and the safety layer against the paper: the extra comparison files and their sections.
+
+Extra files (``RESULTS/compare/``, each a ``python -m evaluate.compare`` report, produced by
+``python -m evaluate.results --run`` when missing or stale, or by the command ``EXTRA_RUNS`` gives):
+
+- ``reference_N{N}_K3_holonomic.json``: the oracle (``planners/oracle.py``) beside RVO and GAP, and at N = 3
+  the paper-literal variants ``rvo-keep`` and ``gap-greedy`` (``planners/variants.py``). These rows fill in the
+  configuration's methods; the "Reference rows" section compares them on the episodes both methods solved.
+- ``safety_{mode}_N{N}_K3_holonomic.json``: RVO and MARL+RVO under ``--safety vo`` (the paper's layer alone:
+  the min projection without the braking fallback) and RVO under ``--safety min``; MARL+RVO's own mode is
+  ``min``, measured in the configuration's comparison file. They give Table I's "MARL+RVO, the paper's VO layer
+  only" rows and the measured effect of the brake. Nothing here is hard-coded: a retrained MARL+RVO changes its
+  checkpoint hash, which marks these files stale.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from evaluate.results.claims import MIN_SUCCESSES, PAPER_COLLISIONS, PAPER_OBSTACLES
+from evaluate.results.formatting import fmt, name, ordered, pct, table
+from evaluate.results.loading import (ConfigResults, Measurement, Results, checkpoint_hashes, compare_command,
+                                      ordered_configs)
+from toolkit.methods import ConfigKey
+
+REFERENCE_METHODS = ("oracle", "rvo-keep", "gap-greedy")
+VO_ONLY = "vo"  # the paper's layer alone (evaluate.compare --safety vo)
+VO_ONLY_LABEL = "MARL+RVO, the paper's VO layer only"
+
+
+@dataclass(frozen=True)
+class ExtraRun:
+    """One extra comparison file: ``methods`` on ``key`` (under ``safety`` for every method, if given)."""
+
+    prefix: str
+    key: ConfigKey
+    methods: tuple[str, ...]
+    safety: str | None = None
+
+    def path(self, results_dir: Path) -> Path:
+        return results_dir / "compare" / f"{self.prefix}_{self.key.name}.json"
+
+    def command(self, results_dir: Path, episodes: int, workers: int) -> str:
+        return compare_command(self.key, self.path(results_dir), episodes, workers, self.methods, safety=self.safety)
+
+
+def extra_runs() -> tuple[ExtraRun, ...]:
+    """The extra files (module docstring); the ``vo`` runs only where the world has that safety mode."""
+    from envs.config import SAFETY_MODES
+
+    runs = [ExtraRun("reference", ConfigKey(3, PAPER_OBSTACLES, "holonomic"), ("oracle", "rvo", "gap", *REFERENCE_METHODS[1:]))]
+    runs += [ExtraRun("reference", ConfigKey(n, PAPER_OBSTACLES, "holonomic"), ("oracle", "rvo", "gap")) for n in (4, 5)]
+    for n in (3, 4, 5):
+        key = ConfigKey(n, PAPER_OBSTACLES, "holonomic")
+        if VO_ONLY in SAFETY_MODES:
+            runs.append(ExtraRun(f"safety_{VO_ONLY}", key, ("rvo", "marl-rvo"), VO_ONLY))
+        runs.append(ExtraRun("safety_min", key, ("rvo",), "min"))
+    return tuple(runs)
+
+
+def extra_stale_reason(run: ExtraRun, results: Results, episodes: int) -> str | None:
+    """Why ``run``'s file must be (re)produced, or None when it is current."""
+    path = run.path(results.results_dir)
+    entry = results.configs.get(run.key)
+    data = next((d for p, d in entry.files if p == path), None) if entry else None
+    if data is None:
+        return "missing"
+    if data["config"]["episodes"] != episodes:
+        return f"{data['config']['episodes']} episodes, not {episodes}"
+    absent = [m for m in run.methods if m not in data["methods"] and m not in data.get("skipped", {})]
+    if absent:
+        return f"methods not run: {', '.join(absent)}"
+    provenance = data.get("provenance") or {}
+    recorded = provenance.get("checkpoints") if isinstance(provenance, dict) else None
+    if isinstance(recorded, dict):
+        current = {m: h for m, h in checkpoint_hashes(results.checkpoints_dir, run.key).items() if m in run.methods}
+        changed = sorted(m for m in set(current) | set(recorded) if current.get(m) != recorded.get(m))
+        if changed:
+            return f"checkpoint changed since the run: {', '.join(changed)}"
+    return None
+
+
+# ---------------------------------------------------------------------------------------------- helpers
+
+
+def _both(a: Measurement, b: Measurement) -> tuple[int, float | None, float | None]:
+    """Episodes both solved and the two mean times over them (s), when both list the same episodes."""
+    pa, pb = a.per_episode, b.per_episode
+    if pa is None or pb is None or (a.episodes, a.seed) != (b.episodes, b.seed):
+        return 0, None, None
+    both = [i for i, (x, y) in enumerate(zip(pa["success"], pb["success"])) if x and y]
+    if not both:
+        return 0, None, None
+    return (len(both), sum(pa["time_to_goal_s"][i] for i in both) / len(both),
+            sum(pb["time_to_goal_s"][i] for i in both) / len(both))
+
+
+def success_cell(m: Measurement) -> str:
+    low, high = m.success_interval
+    return f"{pct(m.record['success_rate'])} [{100 * low:.1f}, {100 * high:.1f}]"
+
+
+def time_cell(m: Measurement) -> str:
+    low, high, count = m.ttg_interval
+    interval = f" [{fmt(low)}, {fmt(high)}]" if low is not None else ""
+    return f"{fmt(m.ttg)}{interval} (n={count})"
+
+
+def brakes_cells(m: Measurement) -> list[str]:
+    """Brakes per episode and the braked share of robot-steps (– in files older than the brake count)."""
+    r = m.record
+    if r.get("brakes_per_episode") is None:
+        return ["–", "–"]
+    return [fmt(float(r["brakes_per_episode"]), 2), f"{100 * float(r['braked_share']):.3f}%"]
+
+
+def difference(a: Measurement, b: Measurement) -> str:
+    """``a`` against ``b``: success rates, and the mean times on the episodes both solved."""
+    text = (f"{name(a.method)} {pct(a.record['success_rate'])} vs {name(b.method)} "
+            f"{pct(b.record['success_rate'])} success ({100 * (a.record['success_rate'] - b.record['success_rate']):+.1f} "
+            f"points)")
+    count, ta, tb = _both(a, b)
+    if count:
+        text += (f"; on the {count} episodes both solved {ta:.2f} s vs {tb:.2f} s ({100 * (ta / tb - 1):+.1f}%)"
+                 + (f", inconclusive (fewer than {MIN_SUCCESSES})" if count < MIN_SUCCESSES else ""))
+    elif a.ttg is not None and b.ttg is not None:
+        text += f"; own means {a.ttg:.2f} s vs {b.ttg:.2f} s"
+    collisions = (a.record["collisions"], b.record["collisions"])
+    if any(collisions):
+        text += f"; collisions {collisions[0]} vs {collisions[1]}"
+    return text
+
+
+# ---------------------------------------------------------------------------------------------- sections
+
+
+def section_reference(results: Results, episodes: int, workers: int = 2) -> list[str]:
+    lines = ["## Reference rows", "",
+             "The oracle assigns goals by the Hungarian method on path length (straight line when free, else the "
+             "shortest lattice path shortened by line of sight) and drives every path at full speed, with no "
+             "coordination beyond the world's min safety layer: a floor for time to goal that a learned method can "
+             "aim at. `rvo-keep` is RVO with the paper's rule for duplicate goals, `gap-greedy` GAP with the greedy "
+             "assignment at full speed. Differences are on the episodes both methods solved.", ""]
+    keys = [k for k in ordered_configs(results) if any(m in results.configs[k].methods for m in REFERENCE_METHODS)]
+    for key in keys:
+        entry = results.configs[key]
+        lines += [f"### {key.label} (`{key.name}`)", ""]
+        shown = [m for m in ordered(entry.methods) if m in REFERENCE_METHODS or m in ("rvo", "gap", "marl-rvo")]
+        lines += table(["method", "success [95% CI]", "time to goal mean [95% CI] (s)", "collisions",
+                        "brakes / episode", "braked robot-steps", "file"],
+                       [[name(m), success_cell(entry.methods[m]), time_cell(entry.methods[m]),
+                         str(entry.methods[m].record["collisions"]), *brakes_cells(entry.methods[m]),
+                         f"`{entry.methods[m].path.name}`"] for m in shown])
+        lines += ["", "Measured differences:", ""]
+        pairs = [("rvo-keep", "rvo"), ("gap-greedy", "gap"), ("oracle", "rvo"), ("oracle", "gap"),
+                 ("oracle", "marl-rvo")]
+        items = [difference(entry.methods[a], entry.methods[b]) for a, b in pairs
+                 if a in entry.methods and b in entry.methods]
+        lines += [f"- {item}." for item in items] or ["- none (a pair is missing)."]
+        lines.append("")
+    missing = [r for r in extra_runs() if r.prefix == "reference" and extra_stale_reason(r, results, episodes)]
+    if missing:
+        lines += ["Missing or stale reference files:", ""]
+        lines += [f"- `{r.command(results.results_dir, episodes, workers)}` "
+                  f"({extra_stale_reason(r, results, episodes)})" for r in missing]
+    elif lines[-1] == "":
+        lines.pop()
+    return lines
+
+
+def vo_only_rows(results: Results) -> list[list[str]]:
+    """Table I rows "MARL+RVO, the paper's VO layer only" (``--safety vo`` runs) for 3, 4, 5 robots."""
+    rows = []
+    for robots in (3, 4, 5):
+        entry = results.configs.get(ConfigKey(robots, PAPER_OBSTACLES, "holonomic"))
+        m = entry.variants.get(("marl-rvo", VO_ONLY)) if entry else None
+        ours = ["not run"] * 3 if m is None else [str(m.record["collisions"]), str(m.record["collision_episodes"]),
+                                                  str(m.record["episodes"])]
+        paper = PAPER_COLLISIONS["marl-rvo"].get(robots)  # the paper's MARL+RVO has its VO layer only
+        rows.append([VO_ONLY_LABEL, str(robots), "not reported" if paper is None else str(paper), *ours])
+    return rows
+
+
+def _variant(entry: ConfigResults | None, method: str, mode: str) -> Measurement | None:
+    """``method`` under safety ``mode``: a ``--safety`` run, or the method's own run when that is its mode."""
+    if entry is None:
+        return None
+    if (method, mode) in entry.variants:
+        return entry.variants[(method, mode)]
+    own = entry.methods.get(method)
+    if own is not None and (own.safety == mode or (own.safety is None and method == "marl-rvo" and mode == "min")):
+        return own
+    return None
+
+
+def section_safety(results: Results, episodes: int, workers: int = 2) -> list[str]:
+    """The safety layer's deviations from the paper, with the measured effect of each where it can be measured."""
+    worlds = [d["config"]["world"] for e in results.configs.values() for _, d in e.files]
+    vo = (worlds[0].get("velocity_obstacle") or {}) if worlds else {}
+    margin = worlds[0].get("collision_margin") if worlds else None
+    sharpness = sorted({str((r["meta"].get("world") or {}).get("velocity_obstacle", {}).get("sigmoid_sharpness"))
+                        for r in results.checkpoints if r["method"] == "marl-rvo"} - {"None"})
+    lines = ["## The safety layer against the paper", "",
+             "The paper's layer projects each robot's velocity out of the velocity obstacles of its neighbours "
+             "(sigmoid projection in training, min projection at inference). Ours differs as follows.", "",
+             f"- Truncated velocity obstacles with a time horizon of {fmt(vo.get('time_horizon'))} s: only "
+             "collisions within the horizon are excluded. Not measured (no evaluation option changes it).",
+             f"- The collision margin δ = {fmt(margin, 3)} m is added to every radius of the velocity obstacles. "
+             "Not measured.",
+             "- The workspace walls are velocity obstacles too (half-planes). Not measured.",
+             "- A braking fallback, which the paper does not have: after the projection the joint motion is checked "
+             "exactly and every robot of a pair that would come closer than δ is stopped. Its effect is measured "
+             "below (collisions with the paper's layer alone, `--safety vo`, against ours, `--safety min`); how "
+             "often it fires under every method's own safety mode is in the brakes columns of the tables above.",
+             "- The training sigmoid's sharpness c is not given in the paper; the shipped MARL+RVO checkpoints were "
+             f"trained with c = {', '.join(sharpness) or '– (no shipped checkpoint)'}. Not measured (it would need "
+             "retraining).", ""]
+    rows = []
+    for robots in (3, 4, 5):
+        entry = results.configs.get(ConfigKey(robots, PAPER_OBSTACLES, "holonomic"))
+        for method in ("rvo", "marl-rvo"):
+            paper_only, ours = _variant(entry, method, VO_ONLY), _variant(entry, method, "min")
+            if paper_only is None and ours is None:
+                continue
+            cells = []
+            for m in (paper_only, ours):
+                cells += ["not run", "–"] if m is None else [f"{m.record['collisions']} in "
+                                                            f"{m.record['collision_episodes']} episodes",
+                                                            pct(m.record["success_rate"])]
+            rows.append([name(method), str(robots), *cells, brakes_cells(ours)[0] if ours else "–",
+                         str((ours or paper_only).record["episodes"])])
+    if rows:
+        lines += table(["method", "robots", "collisions, VO layer only", "success, VO layer only",
+                        "collisions, with the brake", "success, with the brake", "brakes / episode, with the brake",
+                        "episodes"], rows)
+    else:
+        lines.append("The brake's effect is not measured yet.")
+    missing = [r for r in extra_runs() if r.prefix.startswith("safety_") and extra_stale_reason(r, results, episodes)]
+    if missing:
+        lines += ["", "Missing or stale safety files:", ""]
+        lines += [f"- `{r.command(results.results_dir, episodes, workers)}` "
+                  f"({extra_stale_reason(r, results, episodes)})" for r in missing]
+    from envs.config import SAFETY_MODES
+
+    if VO_ONLY not in SAFETY_MODES:
+        lines += ["", f"The world has no `{VO_ONLY}` safety mode yet, so the VO-only runs cannot be made."]
+    return lines

@@ -1,0 +1,95 @@
+"""RESULTS.md: intervals, brakes, inconclusive verdicts, reference rows and the safety layer's measured effects."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from evaluate import results as res
+from evaluate.results.reference import VO_ONLY_LABEL, extra_runs
+from tests.test_results import record, report, skipped_rest, write
+
+
+def braking(rec: dict, brakes: float, share: float, safety: str) -> dict:
+    return {**rec, "brakes_per_episode": brakes, "braked_share": share, "safety": safety}
+
+
+@pytest.fixture
+def tree(tmp_path: Path) -> Path:
+    compare = tmp_path / "results" / "compare"
+    main = {"marl": record(0.02, ttg=2.0, collisions=900, collision_episodes=400),
+            "marl-rvo": braking(record(0.9, ttg=3.5), 4.2, 0.011, "min"),
+            "rvo": braking(record(1.0, ttg=2.7), 0.0, 0.0, "none"), "gap": record(1.0, ttg=3.0)}
+    write(compare / "N3_K3_holonomic.json", report(3, 3, main, skipped_rest(set(main))))
+    reference = {"oracle": braking(record(0.98, ttg=2.3), 3.0, 0.02, "min"), "rvo": record(1.0, ttg=2.7),
+                 "rvo-keep": record(0.15, ttg=1.7)}
+    write(compare / "reference_N3_K3_holonomic.json", report(3, 3, reference))
+    vo = report(3, 3, {"rvo": braking(record(1.0, ttg=2.7), 0.0, 0.0, "vo"),
+                       "marl-rvo": braking(record(0.8, ttg=3.4, collisions=7, collision_episodes=5), 0.0, 0.0, "vo")})
+    vo["config"]["safety"] = "vo"
+    write(compare / "safety_vo_N3_K3_holonomic.json", vo)
+    (tmp_path / "checkpoints").mkdir()
+    return tmp_path
+
+
+def render(tree: Path) -> str:
+    loaded = res.load_results(tree / "results", tree / "checkpoints")
+    return res.render(loaded, tree / "docs" / "figures", tree / "docs" / "RESULTS.md", None, "2000-01-01")
+
+
+def test_safety_variants_stay_out_of_the_main_rows(tree: Path) -> None:
+    loaded = res.load_results(tree / "results", tree / "checkpoints")
+    entry = next(iter(loaded.configs.values()))
+    assert entry.methods["marl-rvo"].record["collisions"] == 0  # the main file's MARL+RVO, not the vo run's
+    assert entry.variants[("marl-rvo", "vo")].record["collisions"] == 7
+    assert entry.methods["oracle"].path.name == "reference_N3_K3_holonomic.json"  # reference rows fill in
+    assert entry.methods["rvo"].path.name == "N3_K3_holonomic.json"  # the main file takes precedence
+    assert entry.compare_file.name == "N3_K3_holonomic.json"
+
+
+def test_table_one_has_the_vo_only_rows_from_the_result_files(tree: Path) -> None:
+    text = render(tree)
+    assert f"| {VO_ONLY_LABEL} | 3 | 0 | 7 | 5 | 500 |" in text
+    assert f"| {VO_ONLY_LABEL} | 4 | 0 | not run | not run | not run |" in text
+
+
+def test_main_tables_carry_intervals_and_brakes(tree: Path) -> None:
+    text = render(tree)
+    assert "| MARL+RVO | 500 | 90.0% [87.1, 92.3] | 0 | 0 | 3.50 [3.50, 3.50] (n=450) |" in text
+    assert "| 4.20 | 1.100% |" in text  # brakes per episode and braked share of MARL+RVO
+
+
+def test_time_claims_resting_on_few_successes_are_inconclusive(tree: Path) -> None:
+    claims = {c.key: c for c in res.claims(res.load_results(tree / "results", tree / "checkpoints"))}
+    # MARL solved 10 episodes: every time comparison of MARL rests on fewer than 30.
+    assert claims["marl_fastest"].verdict == "inconclusive"
+    assert claims["marl_fastest"].evidence[0].endswith("→ inconclusive")
+    assert "fewer than 30 successful episodes" in claims["marl_fastest"].evidence[0]
+    assert claims["marl_rvo_vs_planners"].verdict == "does not hold"  # 450 episodes: conclusive
+    text = render(tree)
+    assert "| **inconclusive** |" in text and "is inconclusive:" in text
+
+
+def test_reference_rows_and_their_differences(tree: Path) -> None:
+    text = render(tree)
+    section = text.split("## Reference rows")[1].split("\n## ")[0]
+    assert "| Oracle (optimal assignment, shortest paths) | 98.0% [96.4, 98.9] | 2.30 [2.30, 2.30] (n=490) | 0 | " \
+           "3.00 | 2.000% | `reference_N3_K3_holonomic.json` |" in section
+    assert "RVO, paper's duplicate-goal rule 15.0% vs RVO 100.0% success (-85.0 points); on the 75 episodes both " \
+           "solved 1.70 s vs 2.70 s (-37.0%)" in section
+    assert "on the 450 episodes both solved 2.30 s vs 3.50 s" in section  # oracle vs MARL+RVO
+    # The N4/N5 reference files are missing: their commands are listed.
+    assert "`python -m evaluate.compare --methods oracle,rvo,gap --robots 4 --obstacles 3" in section
+
+
+def test_safety_section_measures_the_brake(tree: Path) -> None:
+    text = render(tree)
+    section = text.split("## The safety layer against the paper")[1].split("\n## ")[0]
+    for deviation in ("time horizon", "collision margin", "walls", "braking fallback", "sigmoid's sharpness"):
+        assert deviation in section
+    assert "| MARL+RVO | 3 | 7 in 5 episodes | 80.0% | 0 in 0 episodes | 90.0% | 4.20 | 500 |" in section
+    assert "| RVO | 3 | 0 in 0 episodes | 100.0% | not run | – | – | 500 |" in section  # no --safety min run yet
+    commands = [r.command(tree / "results", 500, 2) for r in extra_runs() if r.safety == "min"]
+    assert commands and all("--safety min" in c for c in commands)
+    assert any(c in section for c in commands)
