@@ -16,6 +16,9 @@ JSON shape (stable across versions; sections add keys)::
      "maddpg_updates_per_s_B1024": {"N3": {"paper": UPS, "shipped": UPS}, "N5": ...},
      "maddpg_training_env_steps_per_s": {"N3_K3": STEPS_PER_S, "N5_K3": ...},
      "rvo2_us_per_agent_step": {"N3": US, ...}}   (the last one with --peers)
+
+The ``--json`` file also records ``"machine"`` (CPU model, cores, Python and library versions): peer speeds
+vary a lot between CPU models, only ratios from one run mean anything.
 """
 
 from __future__ import annotations
@@ -289,7 +292,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         results["ratios"] = ratios(results)
     _print_table(results)
     if args.json:
-        args.json.write_text(json.dumps(results, indent=2))
+        from toolkit.checkpoint import machine_info
+
+        args.json.write_text(json.dumps({**results, "machine": machine_info()}, indent=2))  # the CPU behind the numbers
     return results
 
 

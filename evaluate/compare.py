@@ -22,7 +22,8 @@ JSON shape (stable; keys are only ever added)::
                         "wall_time_s",
                         "per_episode": {"success": [bool, ...], "time_to_goal_s": [float | null, ...],
                                         "collisions": [int, ...], "brakes": [int, ...]}}},
-     "skipped": {NAME: REASON}}
+     "skipped": {NAME: REASON},
+     "machine": {"cpu", "cores", "python", "torch", "numba", "stable-baselines3", "numpy"}}
 
 Time to goal is over successful episodes only (success requires no collision, so for MARL this is
 the paper's "collision-free runs only"); ``time_to_goal_interval`` is a seeded percentile bootstrap interval
@@ -57,7 +58,7 @@ from envs.config import SAFETY_MODES, WorldConfig
 from envs.dynamics import DYNAMICS
 from envs.scenario import Scenario, sample_scenarios
 from evaluate.stats import BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED, CONFIDENCE, bootstrap_mean_interval, wilson_interval
-from toolkit.checkpoint import CheckpointError, read_meta, resolve_checkpoint
+from toolkit.checkpoint import CheckpointError, machine_info, read_meta, resolve_checkpoint
 from toolkit.evaluation import EVAL_SEED, EvaluationResult, evaluate, merge_results
 from toolkit.methods import default_compare_methods
 from toolkit.user_methods import MethodError, accepts_checkpoint, available_methods, build_policy, resolve_method
@@ -172,7 +173,7 @@ def compare(methods: list[str], config: WorldConfig, episodes: int, seed: int, w
                                          "checkpoint": checkpoint, "scenario": scenario_file,
                                          "stats": {"confidence": CONFIDENCE, "bootstrap_resamples": BOOTSTRAP_RESAMPLES,
                                                    "bootstrap_seed": BOOTSTRAP_SEED}},
-                              "methods": {}, "skipped": {}}
+                              "methods": {}, "skipped": {}, "machine": machine_info()}  # the CPU behind the numbers
     for method in tqdm(methods, desc="compare", unit="method", disable=not progress):
         reason = resolve_method(method).not_applicable(config)
         path = checkpoint["path"] if checkpoint and checkpoint["method"] == method else None

@@ -6,6 +6,7 @@ import json
 
 import pytest
 
+from envs.config import SAFETY_MODES
 from evaluate.bench import main
 
 
@@ -13,9 +14,10 @@ def test_bench_json_shape(tmp_path) -> None:
     path = tmp_path / "bench.json"
     main(["--seconds", "0.02", "--only", "single_env,safety_us_per_robot_step", "--json", str(path)])
     results = json.loads(path.read_text())
-    assert set(results) == {"single_env", "safety_us_per_robot_step"}
+    assert set(results) == {"single_env", "safety_us_per_robot_step", "machine"}
+    assert results["machine"]["cpu"] and results["machine"]["cores"]
     assert set(results["single_env"]) == {"N3_K3", "N5_K4"}
-    assert set(results["single_env"]["N3_K3"]) == {"none", "sigmoid", "min"}
+    assert set(results["single_env"]["N3_K3"]) == set(SAFETY_MODES)
     assert all(v > 0 for v in results["single_env"]["N5_K4"].values())
     assert set(results["safety_us_per_robot_step"]["N3_K3"]) == {"sigmoid", "min"}
 

@@ -51,7 +51,8 @@ def test_json_shape_and_worker_invariance(tmp_path) -> None:
               "--csv", str(tmp_path / "c.csv"), "--markdown", str(tmp_path / "m.md"), "--no-progress"])
         reports.append(json.loads(path.read_text()))
     first, second = reports
-    assert set(first) == {"config", "methods", "skipped"}
+    assert set(first) == {"config", "methods", "skipped", "machine"}
+    assert first["machine"]["cpu"]  # the CPU model behind the numbers (results/README.md, docs/RESULTS.md)
     assert set(first["methods"]) == {"rvo", "gap", "oracle"} and "capt" in first["skipped"]
     for name, record in first["methods"].items():
         assert set(record) == KEYS

@@ -1,4 +1,4 @@
-"""Regression of the classical baselines on fixed evaluation episodes.
+"""Regression of the classical baselines and the shipped checkpoints on fixed evaluation episodes.
 
 Collisions must stay 0 (the world's swept check); the pinned step totals catch any change of
 behaviour (assignment, ORCA, planning, tracking, scenario sampling or noise). If a change is meant to
@@ -7,6 +7,20 @@ The shipped learned checkpoints (``checkpoints/``) are pinned the same way on ``
 episodes: collisions (MARL+RVO and C-PPO must have 0: the min projection at inference; MARL's count is
 its recorded value), successes and total steps. Re-pin with ``PYTHONPATH=. python tests/test_regression.py`` after
 shipping a new checkpoint, and say why in the commit.
+
+Any x86-64 CPU: the pins must hold on CPU models other than the one that recorded them, where the
+floating-point results of policy inference (and of numpy's SIMD kernels) differ in the last bits. We chose
+exact collisions plus a tolerance on successes and steps, not bitwise-stable inference: float64 actors would
+change every shipped result and still not be bitwise equal across CPUs (BLAS kernels sum in a different
+order per instruction set). Measured spread (``/proc/cpuinfo`` Intel Xeon, 2 cores): every action perturbed by
+1 or 8 float32 ulps in random directions (what another CPU's kernels do), 500 evaluation episodes each of
+MARL+RVO K = 2, 3, 4, MARL K = 3 and C-PPO K = 3, two perturbation seeds each: 0 to 3 of 500 episodes change,
+each by 1 to 20 steps (one of them exactly the 28.0 s vs 26.0 s of episode 398, N = 3, K = 4, seen on another
+CPU model), no success or collision changed; on the 100 pinned episodes of all 15 checkpoints, 5 perturbation
+seeds, nothing changed. Hence: collisions exact (the safety layer's guarantee does not depend on the
+actions), successes within ``SUCCESS_TOLERANCE`` = 1 episode and total steps within ``STEPS_TOLERANCE`` =
+50 steps (2.5 times the largest single-episode change measured) of the pins; a real change of behaviour moves
+many episodes and far more steps.
 """
 
 from __future__ import annotations
@@ -18,6 +32,8 @@ from toolkit.evaluation import evaluate
 from toolkit.policy import make_policy
 
 EPISODES = 40
+SUCCESS_TOLERANCE = 1  # episodes (see the module docstring: the measured cross-CPU spread)
+STEPS_TOLERANCE = 50  # environment steps summed over the episodes
 # (method, robots, obstacles) -> (successes, total steps until each episode ended), evaluation seed 10000
 PINNED = {
     ("rvo", 3, 3): (40, 1036),
@@ -49,6 +65,14 @@ LEARNED_PINNED = {
 SAFE_AT_INFERENCE = ("marl-rvo", "marl-rvo-assigned", "cppo")
 
 
+def assert_pinned(outcome: tuple[int, int, int], pinned: tuple[int, int, int]) -> None:
+    """``(collisions, successes, total steps)`` against the pin: collisions exact, the others within tolerance."""
+    (collisions, successes, steps), (pinned_collisions, pinned_successes, pinned_steps) = outcome, pinned
+    assert collisions == pinned_collisions, f"collisions {collisions}, pinned {pinned_collisions}"
+    assert abs(successes - pinned_successes) <= SUCCESS_TOLERANCE, f"successes {successes}, pinned {pinned_successes}"
+    assert abs(steps - pinned_steps) <= STEPS_TOLERANCE, f"total steps {steps}, pinned {pinned_steps}"
+
+
 def learned_outcome(method: str, robots: int, obstacles: int, dynamics: str) -> tuple[int, int, int]:
     config = WorldConfig(robots=robots, obstacles=obstacles, dynamics=dynamics)
     result = evaluate(make_policy(method), config, episodes=LEARNED_EPISODES)
@@ -61,14 +85,14 @@ def test_shipped_checkpoint_collisions_and_outcomes_are_pinned(method: str, robo
     outcome = learned_outcome(method, robots, obstacles, dynamics)
     if method in SAFE_AT_INFERENCE:
         assert outcome[0] == 0, f"{method} collided: the safety layer failed"
-    assert outcome == LEARNED_PINNED[(method, robots, obstacles, dynamics)]
+    assert_pinned(outcome, LEARNED_PINNED[(method, robots, obstacles, dynamics)])
 
 
 @pytest.mark.parametrize("method,robots,obstacles", sorted(PINNED))
 def test_baseline_is_collision_free_and_unchanged(method: str, robots: int, obstacles: int) -> None:
     result = evaluate(make_policy(method), WorldConfig(robots=robots, obstacles=obstacles), episodes=EPISODES)
     assert int(result.collisions.sum()) == 0
-    assert (int(result.success.sum()), int(result.steps.sum())) == PINNED[(method, robots, obstacles)]
+    assert_pinned((0, int(result.success.sum()), int(result.steps.sum())), (0, *PINNED[(method, robots, obstacles)]))
 
 
 if __name__ == "__main__":  # print the learned pins for the checkpoints shipped now

@@ -314,3 +314,18 @@ def test_maddpg_bench_file_is_listed_and_a_malformed_one_named(tmp_path: Path) -
     (results_dir / res.MADDPG_BENCH).write_text("[1, 2]")
     with pytest.raises(res.ResultsError, match=res.MADDPG_BENCH):
         res.section_bench(loaded)
+
+def test_every_result_file_names_the_cpu_that_produced_it(tree: Path) -> None:
+    path = tree / "results" / "compare" / "N3_K3_holonomic.json"
+    data = json.loads(path.read_text())
+    data["machine"] = {"cpu": "AMD EPYC 7B13", "cores": "2"}
+    write(path, data)
+    write(tree / "results" / "bench.json", {"single_env": {"N3_K3": {"min": 1.0}},
+                                            "machine": {"cpu": "Intel(R) Xeon(R) Platinum 8481C", "cores": "2"}})
+    commands = render(tree).split("## Commands")[1].split("\n## ")[0]
+    assert "| file | CPU | command |" in commands
+    assert f"| `{path.as_posix()}` | AMD EPYC 7B13 |" in commands
+    assert "Intel(R) Xeon(R) Platinum 8481C" in commands
+    baseline = (tree / "results" / "baselines" / "rvo_gap_N5_K3.json").as_posix()
+    assert f"| `{baseline}` | {res.loading.UNKNOWN_CPU} |" in commands
+    assert "`machine.cpu`" not in commands and "machine" not in render(tree).split("All measurements")[1]

@@ -66,10 +66,11 @@ class Checkpoint:
 
 
 def versions() -> dict[str, str]:
-    """Versions of the libraries a checkpoint depends on."""
+    """Versions of the libraries a checkpoint depends on, and the CPU model that trained it."""
     import numpy
 
-    out = {"python": platform.python_version(), "torch": torch.__version__, "numpy": numpy.__version__}
+    out = {"python": platform.python_version(), "torch": torch.__version__, "numpy": numpy.__version__,
+           "cpu": cpu_model()}
     try:
         import stable_baselines3
 

@@ -21,6 +21,7 @@ REQUIRED = ("episodes", "success_rate", "collisions", "collision_episodes", "tim
             "projections_per_episode", "step_ms")
 TIME_KEYS = ("mean", "median", "p25", "p75")
 MADDPG_BENCH = "bench_maddpg.json"  # python -m evaluate.bench --only maddpg_... (RESULTS/)
+UNKNOWN_CPU = "unknown CPU (recorded before result files named their CPU)"
 # --run: N = 3, 4, 5 with K = 3; N = 3 with K = 2, 4; N = 3, K = 3 unicycle (all methods each).
 RUN_CONFIGS = (ConfigKey(3, 3, "holonomic"), ConfigKey(4, 3, "holonomic"), ConfigKey(5, 3, "holonomic"),
                ConfigKey(3, 2, "holonomic"), ConfigKey(3, 4, "holonomic"), ConfigKey(3, 3, "unicycle"))
@@ -96,6 +97,24 @@ def load_json(path: Path) -> Any:
 def _need(condition: bool, path: Path, what: str) -> None:
     if not condition:
         raise ResultsError(f"{path}: not a compare report ({what})")
+
+
+def recorded_machine(data: Any) -> dict[str, Any] | None:
+    """The machine a result file was measured on: its ``machine`` (``evaluate.compare`` and ``evaluate.bench``
+    JSON) or ``provenance.machine`` (``evaluate.results --run``); None for files written before either."""
+    if not isinstance(data, dict):
+        return None
+    provenance = data.get("provenance")
+    for machine in (data.get("machine"), provenance.get("machine") if isinstance(provenance, dict) else None):
+        if isinstance(machine, dict) and machine.get("cpu"):
+            return machine
+    return None
+
+
+def recorded_cpu(data: Any) -> str:
+    """The CPU model (``/proc/cpuinfo`` model name) behind a result file, or ``UNKNOWN_CPU``."""
+    machine = recorded_machine(data)
+    return str(machine["cpu"]) if machine is not None else UNKNOWN_CPU
 
 
 def load_report(path: Path) -> tuple[ConfigKey, dict[str, Any]]:
@@ -262,7 +281,7 @@ def bench_command(results_dir: Path) -> str:
     readme = results_dir / "README.md"
     if readme.is_file():
         for line in readme.read_text().splitlines():
-            match = re.match(r"\|\s*`bench\.json`\s*\|\s*`([^`]+)`", line)
+            match = re.match(r"\|\s*`bench\.json`\s*\|(?:[^|`]*\|)?\s*`([^`]+)`", line)  # (a CPU column)
             if match:
                 return match[1]
     return f"python -m evaluate.bench --peers --json {show(results_dir / 'bench.json')}"

@@ -16,11 +16,13 @@ from evaluate.results.claims import (CITE_SETUP, CITE_TABLE, COMPARABLE, PAPER_C
 from evaluate.results.figures import figure_commands
 from evaluate.results.formatting import fmt, name, ordered, pct, table
 from evaluate.results.loading import (EPISODES, LEARNED, MADDPG_BENCH, RUN_CONFIGS, Results, ResultsError,
-                                      bench_command, compare_command, load_json, ordered_configs, report_command,
-                                      show, stale_reason)
+                                      bench_command, compare_command, load_json, ordered_configs, recorded_cpu,
+                                      recorded_machine, report_command, show, stale_reason)
 from toolkit.checkpoint import machine_info
 from toolkit.methods import ConfigKey, default_compare_methods
 
+MADDPG_BENCH_COMMAND = ("python -m evaluate.bench --only maddpg_updates_per_s_B1024,maddpg_training_env_steps_per_s "
+                        "--seconds 3 --json")
 FIGURE_CAPTIONS = {
     "velocity_obstacle.png": "Union of truncated velocity obstacles, a commanded velocity and its min and sigmoid "
                              "projections (the paper's fig:vo)",
@@ -38,12 +40,12 @@ def section_machine(results: Results) -> list[str]:
     measured = {}
     for entry in results.configs.values():
         for path, data in entry.files:
-            provenance = data.get("provenance")
-            if isinstance(provenance, dict) and isinstance(provenance.get("machine"), dict):
-                measured[show(path)] = provenance["machine"]
+            machine = recorded_machine(data)
+            if machine is not None:
+                measured[show(path)] = machine
     different = {p: m for p, m in sorted(measured.items()) if m != info}
     if different:
-        lines += ["", "Comparison files measured on another machine (from their `provenance`):", ""]
+        lines += ["", "Comparison files measured on another machine (from the machine they record):", ""]
         lines += table(["file", "CPU", "cores", "Python", "torch"],
                        [[f"`{p}`", str(m.get("cpu")), str(m.get("cores")), str(m.get("python")), str(m.get("torch"))]
                         for p, m in different.items()])
@@ -52,15 +54,20 @@ def section_machine(results: Results) -> list[str]:
 
 def section_commands(results: Results, render_command: str) -> list[str]:
     lines = ["## Commands", "", f"This file: `{render_command}`. Everything (comparisons, figures, this file): "
-             "`python -m evaluate.results --run --figures`.", ""]
+             "`python -m evaluate.results --run --figures`. CPU: the model name (`/proc/cpuinfo`) each file "
+             "records; results differ slightly between CPU models (`tests/test_regression.py`).", ""]
     rows = []
     for key in ordered_configs(results):
         for path, data in results.configs[key].files:
-            rows.append([f"`{show(path)}`", f"`{report_command(path, data)}`"])
+            rows.append([f"`{show(path)}`", recorded_cpu(data), f"`{report_command(path, data)}`"])
     if results.bench is not None:
-        rows.append([f"`{show(results.results_dir / 'bench.json')}`", f"`{bench_command(results.results_dir)}`"])
+        rows.append([f"`{show(results.results_dir / 'bench.json')}`", recorded_cpu(results.bench),
+                     f"`{bench_command(results.results_dir)}`"])
+    extra = results.results_dir / MADDPG_BENCH
+    if extra.is_file():
+        rows.append([f"`{show(extra)}`", recorded_cpu(load_json(extra)), f"`{MADDPG_BENCH_COMMAND} {show(extra)}`"])
     if rows:
-        lines += table(["file", "command"], rows)
+        lines += table(["file", "CPU", "command"], rows)
     else:
         lines.append("No result files yet.")
     return lines
@@ -268,7 +275,7 @@ def section_bench(results: Results) -> list[str]:
     lines += table(["ratio", "what", "ours", "peer", "ratio", "better"], rows) if rows else ["No ratios recorded."]
     lines += ["", "All measurements:", ""]
     lines += table(["measure", "value"], [[f"`{k}`", _number(v)] for k, v in _flatten(
-        {k: v for k, v in bench.items() if k != "ratios"})])
+        {k: v for k, v in bench.items() if k not in ("ratios", "machine")})])
     extra = results.results_dir / MADDPG_BENCH
     if extra.is_file():  # MADDPG speed, measured in a run of its own (no peer to compare with)
         data = load_json(extra)
@@ -276,9 +283,9 @@ def section_bench(results: Results) -> list[str]:
             raise ResultsError(f"{extra}: not a bench report (top level is not an object)")
         lines += ["", f"MADDPG update rounds per second (batch 1024; `paper`: hidden 128, one network per robot; "
                   f"`shipped`: hidden 64, shared) and training env-steps/s of the shipped MARL+RVO YAML, from "
-                  f"`{show(extra)}` (`python -m evaluate.bench --only maddpg_updates_per_s_B1024,"
-                  f"maddpg_training_env_steps_per_s --seconds 3 --json {show(extra)}`):", ""]
-        lines += table(["measure", "value"], [[f"`{k}`", _number(v)] for k, v in _flatten(data)])
+                  f"`{show(extra)}` (`{MADDPG_BENCH_COMMAND} {show(extra)}`):", ""]
+        lines += table(["measure", "value"], [[f"`{k}`", _number(v)] for k, v in _flatten(
+            {k: v for k, v in data.items() if k != "machine"})])
     return lines
 
 
