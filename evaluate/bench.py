@@ -1,7 +1,7 @@
 """``python -m evaluate.bench``: speed and memory of the toolkit, side by side with its peers.
 
 Every figure is measured in this run, on this machine; targets are ratios against a peer measured
-in the same run (``--peers``, needs the ``bench`` extra and ``pip install --no-deps pyrvo``).
+in the same run (``--peers``, needs the ``bench`` extra: mpe2, VMAS and pyrvo).
 Sections are plain functions registered in ``SECTIONS``; later work adds keys by adding a section.
 
 JSON shape (stable across versions; sections add keys)::
@@ -127,11 +127,27 @@ def peak_rss_mb(seconds: float) -> float:
     return int(output.stdout.strip().splitlines()[-1]) / 1024.0
 
 
+SIMPLE_SPREAD = ("mpe2.simple_spread_v4", "mpe2.simple_spread_v3")  # mpe2 >= 1.2 renamed v3 to v4 (same API)
+
+
+def simple_spread() -> Any:
+    """mpe2's ``simple_spread`` module under whichever name the installed mpe2 has (``SIMPLE_SPREAD`` order)."""
+    import importlib
+
+    for name in SIMPLE_SPREAD:
+        try:
+            return importlib.import_module(name)
+        except ModuleNotFoundError as error:
+            if error.name not in (name, "mpe2"):
+                raise  # a missing dependency of mpe2 itself, not a missing name
+            if error.name == "mpe2":
+                raise ModuleNotFoundError("--peers needs mpe2 (pip install -e '.[bench]')", name="mpe2") from None
+    raise ModuleNotFoundError(f"mpe2 has none of {list(SIMPLE_SPREAD)}; this code knows mpe2 1.0 to 1.2", name="mpe2")
+
+
 def peers(seconds: float) -> dict[str, float]:
     """The peers, measured the same way: mpe2 simple_spread (N=3, continuous, one env) and VMAS navigation."""
-    from mpe2 import simple_spread_v3
-
-    env = simple_spread_v3.parallel_env(N=3, continuous_actions=True)
+    env = simple_spread().parallel_env(N=3, continuous_actions=True)
     env.reset(seed=0)
     agents = list(env.possible_agents)
     table = np.random.default_rng(0).uniform(0, 1, (512, len(agents), 5)).astype(np.float32)
