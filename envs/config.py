@@ -14,7 +14,10 @@ from typing import Any, Mapping
 
 from envs.velocity_obstacle import VelocityObstacleConfig
 
-SAFETY_MODES: tuple[str, ...] = ("none", "sigmoid", "min")
+SAFETY_MODES: tuple[str, ...] = ("none", "sigmoid", "min", "vo")
+"""World safety modes (``envs/safety.py``): ``none`` (commands integrated as given), ``sigmoid`` (the paper's
+smooth projection, for training) and ``min`` (its exact min projection), each followed by the braking
+fallback, and ``vo``: the min projection alone, without the fallback (the paper's layer as published)."""
 
 
 def _require(condition: bool, name: str, message: str) -> None:

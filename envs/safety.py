@@ -1,5 +1,10 @@
 """The safety layer of the world: velocity-obstacle projection, then a braking fallback.
 
+Modes (``WorldConfig.safety``): ``none`` integrates the commands; ``sigmoid`` and ``min`` project them
+(point 2) and then apply the braking fallback (point 3); ``vo`` is the min projection alone, the
+paper's layer without our fallback, which is *not* covered by the guarantee below (its projection
+assumes neighbours keep their velocity; the world's contact counter shows what that costs).
+
 Guarantee. For every dynamics model, with ``safety`` set to ``"min"`` or ``"sigmoid"``, no two
 entities (robot/robot, robot/obstacle, robot/wall) ever come closer than the collision margin
 ``delta`` at any instant, whatever the policy outputs, up to the contact tolerance ``tau``
@@ -56,11 +61,12 @@ class SafetyResult:
     velocity: np.ndarray  # (B, N, 2) m/s
     projected: np.ndarray  # (B, N) bool: the commanded velocity lay inside a velocity obstacle
     braked: np.ndarray  # (B, N) bool: stopped by the fallback
-    contacts: Contacts  # swept contacts of the returned velocities (all False when safety is on)
+    contacts: Contacts  # swept contacts of the returned velocities (all False under "min" and "sigmoid")
 
 
 class SafetyLayer:
-    """Applies the configured projection (``none`` / ``sigmoid`` / ``min``) and the braking fallback."""
+    """Applies the configured projection (``none`` / ``sigmoid`` / ``min`` / ``vo``) and, except for ``none``
+    and ``vo``, the braking fallback."""
 
     def __init__(self, config: WorldConfig) -> None:
         self.config = config
@@ -82,12 +88,16 @@ class SafetyLayer:
             return SafetyResult(commanded, no, no, self.contacts(positions, commanded, obstacle_centres, obstacle_radii))
         # VOs built per robot inside the kernel and projected; the sigmoid output of non-holonomic
         # robots is moved back onto their feasible line (v . d) d there as well.
+        projection = "min" if c.safety == "vo" else c.safety
         result = project_world(positions, current_velocities, commanded, direction, obstacle_centres, obstacle_radii,
                                c.robot_radius, c.collision_margin, c.bound, c.sensing_radius, c.velocity_obstacle,
-                               c.max_speed, c.safety, inflation=CONTACT_TOLERANCE)
+                               c.max_speed, projection, inflation=CONTACT_TOLERANCE)
         velocity = result.velocity
         if bounds is not None:  # only projected velocities can leave the box: the command itself is reachable
             velocity = np.where(result.projected[..., None], clip_to_bounds(velocity, bounds, c.max_speed), velocity)
+        if c.safety == "vo":  # the paper's layer alone: no fallback, contacts as they come
+            return SafetyResult(velocity, result.projected, np.zeros((b, n), dtype=bool),
+                                self.contacts(positions, velocity, obstacle_centres, obstacle_radii))
         velocity, braked, contacts = self.brake_conflicts(positions, velocity, obstacle_centres, obstacle_radii)
         return SafetyResult(velocity, result.projected, braked, contacts)
 

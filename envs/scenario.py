@@ -9,6 +9,15 @@ must avoid) are then disjoint closed disks strictly inside the shrunken workspac
 disjoint closed disks in its interior is connected: every goal is reachable from every start. Starts
 and goals keep ``2R + delta + clearance`` from each other and ``R + delta + clearance`` from obstacles
 and walls, so all robots can wait at their starts or park at their goals at the same time.
+
+Explicit scenarios (``from_dict``, ``load``, or any ``Scenario`` given to ``World.reset``) are checked by
+``validate``: shapes, overlaps, and reachability. Reachability reuses the same argument: when the inflated
+obstacles are disjoint and clear of the walls, the free space is connected; otherwise it is labelled on
+a grid (``REACH_GRID`` m), counting a grid point free only when it keeps ``REACH_GRID`` more than a robot
+centre needs from every obstacle, so that the straight step between two neighbouring free points is
+free too (a passage narrower than about two grid steps counts as closed), and each start and goal is
+joined to the free grid points it sees along a free straight segment. All starts and goals must lie in
+one component; a start or goal walled in by obstacles is a ``ValueError`` naming it.
 """
 
 from __future__ import annotations
@@ -23,6 +32,8 @@ import numpy as np
 
 from envs.config import WorldConfig
 
+REACH_GRID = 0.005
+"""m: grid step of the reachability check of explicit scenarios (module docstring)."""
 _CANDIDATES_PER_TRY = 16
 _TRIES_PER_ENTITY = 32
 _RESTARTS = 20
@@ -132,6 +143,11 @@ class Scenario:
             if (clearance < 0).any():
                 bi, i, j = np.argwhere(clearance < 0)[0]
                 raise ValueError(f"scenario {name}[{i}] of scenario {bi} overlaps obstacle {j}")
+        for bi in range(b):
+            problem = _unreachable(self.starts[bi], self.goals[bi, :, :2], self.obstacle_centres[bi],
+                                   self.obstacle_radii[bi] + r + margin, limit)
+            if problem:
+                raise ValueError(f"scenario {bi}: {problem}")
 
 
 def sample_scenarios(config: WorldConfig, rng: np.random.Generator, count: int) -> Scenario:
@@ -217,6 +233,79 @@ def _check_capacity(config: WorldConfig) -> None:
         what = "robots" if 2 * robot_area > obstacle_area else "obstacles"
         raise ValueError(f"{what}: robots={config.robots}, obstacles={config.obstacles} do not fit in the "
                          f"[-{config.bound}, {config.bound}]^2 workspace with the required clearances")
+
+
+def _unreachable(starts: np.ndarray, goals: np.ndarray, centres: np.ndarray, reach: np.ndarray,
+                 limit: float) -> str | None:
+    """Why not every goal is reachable from every start of one scenario, or ``None`` when all are.
+
+    ``starts``/``goals`` ``(N, 2)`` m, obstacle ``centres`` ``(K, 2)`` m; ``reach`` ``(K,)`` m is the distance a
+    robot centre must keep from each centre (``r + R + delta``) and ``limit`` m bounds its coordinates
+    (``bound - R - delta``). See the module docstring for the argument.
+    """
+    k = len(reach)
+    if k == 0:
+        return None
+    between = _pairwise(centres, centres) - (reach[:, None] + reach[None, :])
+    between[np.arange(k), np.arange(k)] = np.inf
+    if (between > 0).all() and (np.abs(centres).max(axis=-1) + reach < limit).all():
+        return None  # the sampler's argument: disjoint inflated obstacles inside the workspace
+    step = REACH_GRID
+    axis = np.linspace(-limit, limit, int(math.floor(2 * limit / step)) + 1)
+    spacing = axis[1] - axis[0]
+    grid = np.stack(np.meshgrid(axis, axis, indexing="ij"), axis=-1)  # (G, G, 2)
+    free = np.ones(grid.shape[:2], dtype=bool)
+    for centre, distance in zip(centres, reach):
+        offset = grid - centre
+        free &= np.einsum("ijk,ijk->ij", offset, offset) >= (distance + spacing) ** 2
+    from scipy import ndimage
+
+    labels, count = ndimage.label(free)  # 4-connected: neighbouring free points are joined by free steps
+    parent = list(range(count + 1))
+
+    def root(label: int) -> int:
+        while parent[label] != label:
+            parent[label] = parent[parent[label]]
+            label = parent[label]
+        return label
+
+    points = [("starts", i, p) for i, p in enumerate(starts)] + [("goals", i, p) for i, p in enumerate(goals)]
+    components = []
+    window = 4  # grid points within 4 steps: a point clear of the obstacles sees free ones (module docstring)
+    for name, index, point in points:
+        row, column = (int(round((point[0] + limit) / spacing)), int(round((point[1] + limit) / spacing)))
+        rows = slice(max(row - window, 0), row + window + 1)
+        columns = slice(max(column - window, 0), column + window + 1)
+        near = labels[rows, columns].reshape(-1)
+        targets = grid[rows, columns].reshape(-1, 2)
+        seen = {int(label) for label, target in zip(near, targets)
+                if label and _segment_clear(point, target, centres, reach)}
+        if not seen:
+            return f"{name}[{index}] at {point.tolist()} is walled in by obstacles (no room to leave it)"
+        first = root(min(seen))
+        for label in seen:
+            parent[root(label)] = first
+        components.append((name, index, point, first))
+    roots = [root(label) for *_, label in components]
+    if len(set(roots)) == 1:
+        return None
+    cells = np.bincount(labels.reshape(-1), minlength=count + 1)
+    size = {r: sum(int(cells[label]) for label in range(1, count + 1) if root(label) == r) for r in set(roots)}
+    reference = max(set(roots), key=lambda r: size[r])  # the largest region the points reach: the open workspace
+    other = components[roots.index(reference)]
+    name, index, point, _ = components[next(i for i, r in enumerate(roots) if r != reference)]
+    return (f"{name}[{index}] at {point.tolist()} is walled in by obstacles: no path from it to {other[0]}[{other[1]}] "
+            f"at {other[2].tolist()} keeps R + delta from every obstacle (passages narrower than about "
+            f"{2 * REACH_GRID:g} m count as closed)")
+
+
+def _segment_clear(a: np.ndarray, b: np.ndarray, centres: np.ndarray, reach: np.ndarray) -> bool:
+    """The segment from ``a`` to ``b`` (m) keeps at least ``reach`` from every centre."""
+    direction = b - a
+    length_sq = float(direction @ direction)
+    s = np.clip(((centres - a) @ direction) / max(length_sq, 1e-300), 0.0, 1.0)
+    closest = a + s[:, None] * direction
+    return bool((np.einsum("ki,ki->k", closest - centres, closest - centres) >= reach * reach).all())
 
 
 def _pairwise(a: np.ndarray, b: np.ndarray) -> np.ndarray:

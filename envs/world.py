@@ -38,6 +38,16 @@ class StepResult:
     braked: np.ndarray  # (B, N) bool: the braking fallback stopped this robot
     success: np.ndarray  # (B,) bool: phi^T phi = I after the step
 
+    @property
+    def projections(self) -> np.ndarray:
+        """(B,) int: robots whose velocity the safety projection changed this step."""
+        return self.projected.sum(axis=1)
+
+    @property
+    def brakes(self) -> np.ndarray:
+        """(B,) int: robots the braking fallback stopped this step (always 0 under safety "none" and "vo")."""
+        return self.braked.sum(axis=1)
+
 
 class World:
     """Batched multi-robot world; see the module docstring.

@@ -71,7 +71,14 @@ def enclosed_goal() -> Scenario:
 
 def test_enclosed_goal_is_reported_fast_and_robots_stay_put() -> None:
     world = World(WorldConfig(robots=2, obstacles=8, safety="none"), num_envs=1, seed=0)
-    world.reset(scenarios=enclosed_goal())
+    with pytest.raises(ValueError, match="walled in"):  # the world refuses such a hand-written scenario ...
+        world.reset(scenarios=enclosed_goal())
+    world.reset()
+    scenario = enclosed_goal()  # ... so it is written into the state directly: the planner must cope anyway
+    world.positions[:], world.goals[:] = scenario.starts, scenario.goals
+    world.obstacle_centres[:], world.obstacle_radii[:] = scenario.obstacle_centres, scenario.obstacle_radii
+    world.headings[:] = scenario.start_headings
+    world.refresh()
     start = world.positions.copy()
     policy = make_policy("gap")
     begin = time.perf_counter()

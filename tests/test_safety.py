@@ -85,6 +85,28 @@ def test_adversarial_actions_never_collide(dynamics: str, safety: str) -> None:
     assert audited == 0 and counted == 0
 
 
+def test_vo_mode_is_the_min_projection_without_the_fallback() -> None:
+    """``vo``: the paper's layer alone. Same projection as ``min``, never a brake, and not collision-free."""
+    from envs.safety import SafetyLayer
+
+    config = WorldConfig(robots=5, obstacles=4, safety="vo")
+    world = World(config, num_envs=64, seed=7)
+    world.reset()
+    rng = np.random.default_rng(2)
+    for _ in range(40):
+        world.step(adversarial_actions(world, rng))  # a crowded mid-episode state
+    command = world.dynamics.command(world.headings, world.angular_velocities, adversarial_actions(world, rng),
+                                     np.zeros((64, 5, 3)), world.velocities)
+    state = (world.positions, world.velocities, command.velocity, command.direction, world.obstacle_centres,
+             world.obstacle_radii)
+    vo, safe = SafetyLayer(config).apply(*state), SafetyLayer(config.replace(safety="min")).apply(*state)
+    assert not vo.braked.any() and safe.braked.any()
+    np.testing.assert_array_equal(vo.projected, safe.projected)
+    np.testing.assert_array_equal(vo.velocity[~safe.braked], safe.velocity[~safe.braked])
+    audited, counted = run_audited(config, 7, "adversarial", steps=80)
+    assert audited > 0 and counted > 0  # the projection alone does not keep the promise; the fallback does
+
+
 def test_world_collision_count_agrees_with_fcl_without_safety() -> None:
     config = WorldConfig(robots=5, obstacles=4, safety="none")
     world = World(config, num_envs=50, seed=1)

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from envs.config import WorldConfig
+from envs.config import SAFETY_MODES, WorldConfig
 from envs.dynamics import DYNAMICS
 from envs.scenario import Scenario, sample_scenarios
 from envs.world import World
@@ -88,6 +88,39 @@ def test_explicit_scenario_validation() -> None:
         one_scenario([[-0.5, 0], [0.5, 0]], [[0, 0.5], [0, -0.5]])
     with pytest.raises(ValueError, match="unknown key"):
         Scenario.from_dict({"starts": [[0, 0]], "goals": [[0, 0, 0]], "robots": 1})
+
+
+def ring_around(centre, obstacles: int = 8, radius: float = 0.25) -> list[list[float]]:
+    angles = np.arange(obstacles) * 2 * np.pi / obstacles
+    return [[centre[0] + radius * math.cos(a), centre[1] + radius * math.sin(a), 0.12] for a in angles]
+
+
+def test_explicit_scenarios_must_be_reachable(tmp_path) -> None:
+    enclosed = one_scenario([[-0.5, -0.5], [-0.5, 0.5]], [[0.5, 0.5, 0.0], [0.0, -0.6, 0.0]], ring_around([0.5, 0.5]))
+    with pytest.raises(ValueError, match=r"goals\[0\] at \[0.5, 0.5\] is walled in by obstacles"):
+        enclosed.validate(WorldConfig(robots=2, obstacles=8))
+    # a start in a corner cut off by a chain of obstacles from the left wall to the top wall
+    corner = one_scenario([[-0.85, 0.85]], [[0.5, -0.5, 0.0]], [[-0.9, 0.55, 0.15], [-0.55, 0.9, 0.15], [-0.65, 0.65, 0.12]])
+    with pytest.raises(ValueError, match=r"starts\[0\] at \[-0.85, 0.85\] is walled in"):
+        corner.validate(WorldConfig(robots=1, obstacles=3))
+    path = tmp_path / "walled.json"
+    path.write_text(json.dumps(enclosed.to_dict()))
+    world = World(WorldConfig(robots=2, obstacles=8), num_envs=1, seed=0)
+    with pytest.raises(ValueError, match="walled in"):
+        world.reset(scenarios=Scenario.load(path))
+    # open scenes that break the sampler's clearance rule stay valid: an obstacle against the wall, a wall
+    # of obstacles with a 3 cm door (for the robot centre), a start and goal together inside a ring
+    reach = 0.12 + 0.05 + 0.01
+    one_scenario([[-0.5, -0.5]], [[0.5, 0.5, 0.0]], [[0.95, 0.0, 0.12]]).validate(WorldConfig(robots=1, obstacles=1))
+    def wall_with_door(door: float) -> list[list[float]]:  # a line of obstacles at x = 0, wall to wall
+        first = reach + door / 2  # the door (the centre's room) is around y = 0
+        return [[0.0, sign * (first + 0.3 * i), 0.12] for sign in (1, -1) for i in range(3)]
+
+    config = WorldConfig(robots=1, obstacles=6)
+    one_scenario([[-0.5, 0.0]], [[0.5, 0.0, 0.0]], wall_with_door(0.03)).validate(config)
+    with pytest.raises(ValueError, match="walled in"):  # the same wall, its door closed by 2 mm
+        one_scenario([[-0.5, 0.0]], [[0.5, 0.0, 0.0]], wall_with_door(-0.002)).validate(config)
+    one_scenario([[0.45, 0.5]], [[0.55, 0.5, 0.0]], ring_around([0.5, 0.5])).validate(WorldConfig(robots=1, obstacles=8))
 
 
 def test_scenario_file_round_trip(tmp_path) -> None:
@@ -200,8 +233,8 @@ def test_success_terminates_and_length_truncates() -> None:
 
 
 # --- determinism and collisions without safety ---------------------------------------------------
-@pytest.mark.parametrize("dynamics", ["holonomic", "unicycle"])
-@pytest.mark.parametrize("safety", ["none", "sigmoid", "min"])
+@pytest.mark.parametrize("dynamics", sorted(DYNAMICS))
+@pytest.mark.parametrize("safety", SAFETY_MODES)
 def test_same_seed_same_trajectory_bit_for_bit(dynamics: str, safety: str) -> None:
     runs = []
     for _ in range(2):
@@ -235,6 +268,26 @@ def test_without_safety_random_actions_collide_and_are_counted() -> None:
     rng = np.random.default_rng(0)
     total = sum(world.step(random_actions(world, rng)).collisions.sum() for _ in range(100))
     assert total > 0
+
+
+def test_step_counts_projections_and_brakes_per_environment() -> None:
+    from tests.test_safety import adversarial_actions
+
+    totals = {}
+    for safety in ("min", "vo", "none"):
+        world = make_world(num_envs=32, seed=3, robots=5, obstacles=4, safety=safety)
+        rng = np.random.default_rng(0)
+        brakes = projections = 0
+        for _ in range(60):
+            result = world.step(adversarial_actions(world, rng))
+            assert result.brakes.shape == result.projections.shape == (32,)
+            assert result.brakes.dtype.kind == result.projections.dtype.kind == "i"
+            np.testing.assert_array_equal(result.brakes, result.braked.sum(axis=1))
+            np.testing.assert_array_equal(result.projections, result.projected.sum(axis=1))
+            brakes, projections = brakes + result.brakes.sum(), projections + result.projections.sum()
+        totals[safety] = brakes, projections
+    assert totals["min"][0] > 0 and totals["min"][1] > 0
+    assert totals["vo"][0] == 0 and totals["vo"][1] > 0 and totals["none"] == (0, 0)
 
 
 def test_collision_events_count_new_contacts_only() -> None:
