@@ -8,9 +8,12 @@ Runs (``evaluate/figures/runs.py``) are grouped by ``(robots, obstacles, dynamic
 - ``training_return_<dynamics>_N<robots>.png``: validation mean team return against environment steps.
 
 Lines are the mean over the method's runs on the union of their validation steps (each run linearly
-interpolated inside its own step range, not extrapolated), bands +/- the population std; the legend
-gives the number of runs (seeds). ``training_curves.csv`` holds the plotted values (columns
-``robots, obstacles, dynamics, method, metric, step, mean, std, runs``).
+interpolated inside its own step range, not extrapolated), bands +/- the population std. A figure never
+claims more seeds than reach a point: the line is solid and banded only where every run of the method
+reaches, dashed without a band where fewer do, and the legend says how many seeds reach how far
+("marl-rvo (seeds: 3 to 1M, 1 to 8.6M)"; "(3 seeds)" when all cover the whole curve).
+``training_curves.csv`` holds the plotted values (columns ``robots, obstacles, dynamics, method, metric,
+step, mean, std, runs``; ``runs``: the seeds averaged at that step).
 """
 
 from __future__ import annotations
@@ -60,24 +63,56 @@ def plot_metric(path: Path, rows: list[dict[str, object]], groups: dict[Structur
         for method, runs in groups[(robots, obstacles, dynamics)].items():
             mine = [r for r in rows if (r["robots"], r["obstacles"], r["dynamics"], r["method"], r["metric"])
                     == (robots, obstacles, dynamics, method, metric)]
-            steps = np.array([r["step"] for r in mine], dtype=float) / 1e6
+            transitions = np.array([r["step"] for r in mine], dtype=float)
+            steps = transitions / 1e6
             mean = np.array([r["mean"] for r in mine], dtype=float)
             std = np.array([r["std"] for r in mine], dtype=float)
             low, high = mean - std, mean + std
             if metric == "success_rate":
                 low, high = np.clip(low, 0.0, 1.0), np.clip(high, 0.0, 1.0)
+            count = np.array([r["runs"] for r in mine], dtype=int)
+            full = count == len(runs)  # every seed reaches these steps: the only ones with a band
             colour = method_color(method)
-            label = f"{method} ({len(runs)} seed{'s' if len(runs) != 1 else ''})"
-            ax.plot(steps, mean, color=colour, lw=1.8, label=label, marker="." if steps.size < 3 else None)
-            ax.fill_between(steps, low, high, color=colour, alpha=0.2, lw=0)
+            label = seed_label(method, len(runs), transitions, count)
+            marker = "." if steps.size < 3 else None
+            if not full.all():  # fewer seeds: dashed, no band (the solid line below covers the full part)
+                ax.plot(steps, mean, color=colour, lw=1.1, ls=(0, (3, 2)), label=None if full.any() else label,
+                        marker=marker)
+            if full.any():
+                ax.plot(steps, np.where(full, mean, np.nan), color=colour, lw=1.8, label=label, marker=marker)
+                ax.fill_between(steps, low, high, where=full, color=colour, alpha=0.2, lw=0)
         ax.set(title=f"{obstacles} obstacle{'s' if obstacles != 1 else ''}", xlabel="environment steps (millions)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="best")
     axes[0][0].set_ylabel(METRICS[metric][1])
     if metric == "success_rate":
         axes[0][0].set_ylim(-0.02, 1.02)
-    figure.suptitle(f"{robots} robots, {dynamics}: mean +/- std over seeds", fontsize=11)
+    figure.suptitle(f"{robots} robots, {dynamics}: mean +/- std over seeds (dashed, no band: not every seed "
+                    "reaches)", fontsize=10)
     return save_figure(figure, path)
+
+
+def seed_segments(steps: np.ndarray, count: np.ndarray) -> list[tuple[int, float, float]]:
+    """Stretches of a curve averaged over the same number of seeds: ``(seeds, first step, last step)``.
+
+    ``steps (S,)`` sorted, ``count (S,)`` the seeds averaged at each step (``mean_std``).
+    """
+    segments: list[tuple[int, float, float]] = []
+    for step, n in zip(np.asarray(steps, dtype=float), np.asarray(count, dtype=int)):
+        if segments and segments[-1][0] == n:
+            segments[-1] = (int(n), segments[-1][1], float(step))
+        else:
+            segments.append((int(n), float(step), float(step)))
+    return segments
+
+
+def seed_label(method: str, seeds: int, steps: np.ndarray, count: np.ndarray) -> str:
+    """The legend entry of a method's curve: ``"marl-rvo (3 seeds)"`` when every seed covers every step, else
+    how many seeds reach how far, ``"marl-rvo (seeds: 3 to 1M, 1 to 8.6M)"`` (steps in transitions)."""
+    segments = seed_segments(steps, count)
+    if all(n == seeds for n, _, _ in segments):
+        return f"{method} ({seeds} seed{'s' if seeds != 1 else ''})"
+    return f"{method} (seeds: " + ", ".join(f"{n} to {last / 1e6:.3g}M" for n, _, last in segments) + ")"
 
 
 def truncated(run: TrainingRun, max_steps: int) -> TrainingRun:
