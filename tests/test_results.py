@@ -84,8 +84,10 @@ def test_paper_table_holds_our_numbers_next_to_the_paper(tree: Path) -> None:
     assert "| RVO | 5 | not reported | 0 | 0 | 500 |" in text  # filled in from the baseline file
     assert "the paper reports 84 collisions over 500 runs; ours 37 collisions (30 episodes with one)" in text
     # Main table: the record's numbers, and where they come from.
-    assert "| MARL | 500 | 90.0% | 37 | 30 | 2.00 | 2.00 | 2.00–2.00 | 1.5 | 0.0125 | `N3_K3_holonomic.json` |" in text
-    assert "| GAP | 500 | 100.0% | 0 | 0 | 3.20 | 3.20 | 3.20–3.20 | 1.5 | 0.0125 | `rvo_gap_N5_K3.json` |" in text
+    assert ("| MARL | 500 | 90.0% [87.1, 92.3] | 37 | 30 | 2.00 [2.00, 2.00] (n=450) | 2.00 | 2.00–2.00 | 1.5 | – | – "
+            "| 0.0125 | `N3_K3_holonomic.json` |") in text  # intervals computed for files without them
+    assert ("| GAP | 500 | 100.0% [99.2, 100.0] | 0 | 0 | 3.20 (n=500) | 3.20 | 3.20–3.20 | 1.5 | – | – | 0.0125 "
+            "| `rvo_gap_N5_K3.json` |") in text  # no per-episode times: no bootstrap interval
 
 
 def test_verdicts_follow_the_numbers(tree: Path) -> None:
@@ -198,10 +200,11 @@ def test_rendering_twice_gives_the_same_file(tree: Path) -> None:
 def test_run_writes_missing_comparisons_through_the_compare_api(tree: Path, monkeypatch) -> None:
     from evaluate import compare
 
-    calls = []
+    calls, extras = [], []
 
-    def fake(methods, config, episodes, seed, workers, progress=True):
+    def fake(methods, config, episodes, seed, workers, progress=True, safety=None):
         calls.append((config.robots, config.obstacles, config.dynamics, episodes, seed, workers))
+        extras.append((tuple(methods), safety))
         return report(config.robots, config.obstacles, {m: record(1.0, episodes=episodes) for m in ("rvo", "gap")},
                       {m: "not applicable" for m in methods if m not in ("rvo", "gap")}, config.dynamics, episodes)
 
@@ -210,13 +213,19 @@ def test_run_writes_missing_comparisons_through_the_compare_api(tree: Path, monk
             str(tree / "RESULTS.md"), "--run", "--configs", "N3_K3_holonomic,N3_K3_unicycle", "--episodes", "4",
             "--workers", "1", "--no-progress", "--date", "2000-01-01"]
     assert res.main(argv) == 0
-    # N3_K3_holonomic is stale (500 episodes, not 4), the unicycle file is missing.
-    assert calls == [(3, 3, "holonomic", 4, 10000, 1), (3, 3, "unicycle", 4, 10000, 1)]
+    # N3_K3_holonomic is stale (500 episodes, not 4), the unicycle file is missing; then N3_K3_holonomic's extra
+    # files (reference rows, safety variants) are missing too.
+    from evaluate.results.reference import extra_runs
+
+    wanted = [r for r in extra_runs() if r.key.name == "N3_K3_holonomic"]
+    assert calls == [(3, 3, "holonomic", 4, 10000, 1), (3, 3, "unicycle", 4, 10000, 1)] + \
+        [(3, 3, "holonomic", 4, 10000, 1)] * len(wanted)
+    assert extras[2:] == [(r.methods, r.safety) for r in wanted]
     written = json.loads((tree / "results" / "compare" / "N3_K3_unicycle.json").read_text())
     assert written["provenance"]["command"].startswith("python -m evaluate.compare --robots 3 --obstacles 3 "
                                                        "--dynamics unicycle --episodes 4 --workers 1 --json ")
     assert "3 robots, 3 obstacles, unicycle" in (tree / "RESULTS.md").read_text()
-    assert res.main(argv) == 0 and len(calls) == 2  # current now: nothing reruns
+    assert res.main(argv) == 0 and len(calls) == 2 + len(wanted)  # current now: nothing reruns
 
 
 def test_repository_results_render(tmp_path: Path) -> None:
@@ -314,6 +323,7 @@ def test_maddpg_bench_file_is_listed_and_a_malformed_one_named(tmp_path: Path) -
     (results_dir / res.MADDPG_BENCH).write_text("[1, 2]")
     with pytest.raises(res.ResultsError, match=res.MADDPG_BENCH):
         res.section_bench(loaded)
+
 
 def test_every_result_file_names_the_cpu_that_produced_it(tree: Path) -> None:
     path = tree / "results" / "compare" / "N3_K3_holonomic.json"

@@ -3,7 +3,10 @@
 Time to goal counts successful episodes only; two methods are compared on the episodes both solved where both
 reports carry ``per_episode`` outcomes of the same episodes, otherwise on each method's mean over its own
 successes. "Comparable" means at most ``1 + COMPARABLE`` times the peer's time; "converged" means a success
-rate of at least ``TARGET_SUCCESS`` (90 %, the project's target).
+rate of at least ``TARGET_SUCCESS`` (90 %, the project's target). A time comparison that rests on fewer than
+``MIN_SUCCESSES`` (30) successful episodes of a method (or episodes both solved) is *inconclusive*; a claim is
+"does not hold" when a conclusive comparison refutes it, "holds" when every comparison is conclusive and
+supports it, and "inconclusive" otherwise.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from evaluate.results.loading import ConfigResults, Measurement, Results, ordere
 from toolkit.methods import ConfigKey
 
 TARGET_SUCCESS = 0.90
+MIN_SUCCESSES = 30  # fewer successful episodes behind a time comparison: inconclusive
 COMPARABLE = 0.10
 GROWTH = 1.5  # "almost exponential" training time: every extra robot multiplies it by at least this
 # Paper numbers (seeds/000_861c9ca7959c6fb9.txt, Sec. IV "Experimental Results").
@@ -32,14 +36,32 @@ class Claim:
     key: str
     text: str
     citation: str
-    verdict: str  # "holds" | "does not hold" | "not measured"
+    verdict: str  # "holds" | "does not hold" | "inconclusive" | "not measured"
     evidence: list[str]
 
 
-def _overall(outcomes: list[bool]) -> str:
-    if not outcomes:
+def _verdict(outcome: bool | str) -> str:
+    return outcome if isinstance(outcome, str) else ("holds" if outcome else "does not hold")
+
+
+def _overall(outcomes: list[bool | str]) -> str:
+    """The claim's verdict from its per-configuration outcomes (True, False or "inconclusive")."""
+    verdicts = [_verdict(o) for o in outcomes]
+    if not verdicts:
         return "not measured"
-    return "holds" if all(outcomes) else "does not hold"
+    if "does not hold" in verdicts:
+        return "does not hold"
+    return "holds" if all(v == "holds" for v in verdicts) else "inconclusive"
+
+
+def _basis(a: Measurement, b: Measurement) -> int:
+    """Successful episodes a comparison of ``a`` and ``b`` rests on: those both solved (same episodes listed),
+    else the smaller of the two success counts."""
+    pa, pb = a.per_episode, b.per_episode
+    if pa is None or pb is None or (a.episodes, a.seed) != (b.episodes, b.seed):
+        return min(a.successes, b.successes)
+    both = sum(1 for x, y in zip(pa["success"], pb["success"]) if x and y)
+    return both or min(a.successes, b.successes)
 
 
 def _versus(a: Measurement, b: Measurement) -> tuple[float, float, str]:
@@ -85,11 +107,16 @@ def claims(results: Results) -> list[Claim]:
             if ours is None or not peers:
                 continue
             versus = [_versus(ours, p) for p in peers]
-            ok = all(ta <= factor * tb if factor > 1 else ta < tb for ta, tb, _ in versus)
+            ok: bool | str = all(ta <= factor * tb if factor > 1 else ta < tb for ta, tb, _ in versus)
+            thin = [f"{name(p.method)} {_basis(ours, p)}" for p in peers if _basis(ours, p) < MIN_SUCCESSES]
+            if thin:
+                ok = "inconclusive"
             outcomes.append(ok)
             evidence.append(f"{key.name}: {_ttg(ours)} vs " + ", ".join(d for _, _, d in versus)
                             + (f" (comparable: at most {factor:.2f} × the peer's time)" if factor > 1 else "")
-                            + f" → {'holds' if ok else 'does not hold'}")
+                            + (f" (fewer than {MIN_SUCCESSES} successful episodes behind the comparison with "
+                               + ", ".join(thin) + ")" if thin else "")
+                            + f" → {_verdict(ok)}")
         return outcomes, evidence
 
     # 1-3. Time to goal.

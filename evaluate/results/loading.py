@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
 
+from evaluate.stats import bootstrap_mean_interval, wilson_interval
 from toolkit.methods import ConfigKey, default_compare_methods, learned_methods
 
 LEARNED = learned_methods()  # the table of methods (toolkit/methods.py)
@@ -49,6 +50,34 @@ class Measurement:
         return self.record["time_to_goal"]["mean"]
 
     @property
+    def success_interval(self) -> tuple[float, float]:
+        """95% Wilson interval of the success rate (from the record, or computed for older files)."""
+        ci = self.record.get("success_interval")
+        if isinstance(ci, dict) and ci.get("low") is not None:
+            return float(ci["low"]), float(ci["high"])
+        wilson = wilson_interval(self.successes, int(self.record["episodes"]))
+        return wilson.low, wilson.high
+
+    @property
+    def ttg_interval(self) -> tuple[float | None, float | None, int]:
+        """95% bootstrap interval of the mean time to goal and the successful episodes it rests on (from the
+        record, or computed from ``per_episode`` for older files; no interval without either)."""
+        ci = self.record.get("time_to_goal_interval")
+        if isinstance(ci, dict) and "count" in ci:
+            return ci.get("low"), ci.get("high"), int(ci["count"])
+        per = self.per_episode
+        if per is None:
+            return None, None, self.successes
+        times = [t for t, won in zip(per["time_to_goal_s"], per["success"]) if won]
+        interval = bootstrap_mean_interval(times)
+        return (None, None, 0) if interval is None else (interval.low, interval.high, interval.count)
+
+    @property
+    def safety(self) -> str | None:
+        """The world safety mode the method ran under (``None`` in files older than the record's ``safety``)."""
+        return self.record.get("safety")
+
+    @property
     def per_episode(self) -> dict[str, list[Any]] | None:
         per = self.record.get("per_episode")
         if isinstance(per, dict) and all(isinstance(per.get(k), list) and len(per[k]) == self.record["episodes"]
@@ -64,6 +93,8 @@ class ConfigResults:
     skipped: dict[str, str] = field(default_factory=dict)
     files: list[tuple[Path, dict[str, Any]]] = field(default_factory=list)
     compare_file: Path | None = None
+    # Methods run under a safety mode other than their own (``evaluate.compare --safety MODE``), by (method, mode).
+    variants: dict[tuple[str, str], Measurement] = field(default_factory=dict)
 
 
 @dataclass
@@ -167,12 +198,22 @@ def _named_key(stem: str) -> _NamedKey | None:
 
 
 def load_results(results_dir: Path, checkpoints_dir: Path) -> Results:
+    """Every report under ``compare/`` and ``baselines/``. ``compare/<key>.json`` is a configuration's comparison
+    file; other reports (``compare/reference_<key>.json``, ``baselines/*.json``) fill in methods it lacks; a
+    report run with ``--safety MODE`` (``compare/safety_<mode>_<key>.json``) goes to ``variants`` only."""
     configs: dict[ConfigKey, ConfigResults] = {}
-    for folder, primary in (("compare", True), ("baselines", False)):
+    for folder in ("compare", "baselines"):
         for path in sorted((results_dir / folder).glob("*.json")):
             key, data = load_report(path)
             entry = configs.setdefault(key, ConfigResults(key))
-            if primary:
+            safety = data["config"].get("safety")
+            if safety is not None:
+                entry.files.append((path, data))
+                for method, record in data["methods"].items():
+                    entry.variants.setdefault((method, str(safety)), Measurement(
+                        method, record, path, data["config"]["episodes"], data["config"]["seed"]))
+                continue
+            if folder == "compare" and path.stem == key.name:
                 if entry.compare_file is not None:
                     raise ResultsError(f"{path}: {entry.compare_file} already holds {key.name}")
                 entry.compare_file = path
@@ -255,10 +296,12 @@ def stale_reason(entry: ConfigResults | None, key: ConfigKey, checkpoints_dir: P
 
 
 def compare_command(key: ConfigKey, path: Path, episodes: int = EPISODES, workers: int = WORKERS,
-                    methods: Iterable[str] | None = None, seed: int | None = None) -> str:
+                    methods: Iterable[str] | None = None, seed: int | None = None, safety: str | None = None) -> str:
     parts = ["python -m evaluate.compare"]
     if methods is not None:
         parts.append(f"--methods {','.join(methods)}")
+    if safety is not None:
+        parts.append(f"--safety {safety}")
     parts.append(f"--robots {key.robots} --obstacles {key.obstacles} --dynamics {key.dynamics} --episodes {episodes}")
     if seed is not None:
         parts.append(f"--seed {seed}")
@@ -274,7 +317,7 @@ def report_command(path: Path, data: dict[str, Any]) -> str:
     w = c["world"]
     methods = c.get("methods") or list(data["methods"])
     return compare_command(ConfigKey.of(w), path, c["episodes"],
-                           c.get("workers", WORKERS), methods, c["seed"])
+                           c.get("workers", WORKERS), methods, c["seed"], c.get("safety"))
 
 
 def bench_command(results_dir: Path) -> str:

@@ -23,9 +23,11 @@ NOTES = Path("docs/results_notes.md")
 
 def run_comparisons(results: Results, configs: list[ConfigKey], episodes: int, workers: int, force: bool,
                     progress: bool) -> list[Path]:
-    """Run (through ``evaluate.compare.compare``) every configuration whose file is missing or stale."""
+    """Run (through ``evaluate.compare.compare``) every configuration whose file is missing or stale, then the
+    extra files of those configurations (reference rows and safety variants, ``evaluate/results/reference.py``)."""
     from envs.config import WorldConfig
     from evaluate import compare as compare_module
+    from evaluate.results.reference import extra_runs, extra_stale_reason
     from toolkit.evaluation import EVAL_SEED
 
     written = []
@@ -43,12 +45,35 @@ def run_comparisons(results: Results, configs: list[ConfigKey], episodes: int, w
         report["provenance"] = {"command": compare_command(key, path, episodes, workers),
                                 "machine": machine_info(),
                                 "checkpoints": checkpoint_hashes(results.checkpoints_dir, key)}
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(report, indent=2) + "\n")
-        os.replace(tmp, path)
-        written.append(path)
+        written.append(_write_report(path, report))
+    for run in extra_runs():
+        if run.key not in configs:
+            continue
+        path = run.path(results.results_dir)
+        reason = extra_stale_reason(run, results, episodes)
+        if reason is None and not force:
+            print(f"{path.stem}: current ({show(path)})")
+            continue
+        print(f"{path.stem}: running ({reason or 'forced'})", flush=True)
+        world = WorldConfig(robots=run.key.robots, obstacles=run.key.obstacles, dynamics=run.key.dynamics)
+        report = compare_module.compare(list(run.methods), world, episodes, EVAL_SEED, workers, progress=progress,
+                                        **({} if run.safety is None else {"safety": run.safety}))
+        report["provenance"] = {"command": run.command(results.results_dir, episodes, workers),
+                                "machine": machine_info(),
+                                "checkpoints": {m: h for m, h in checkpoint_hashes(results.checkpoints_dir,
+                                                                                   run.key).items()
+                                                if m in run.methods}}
+        written.append(_write_report(path, report))
     return written
+
+
+def _write_report(path: Path, report: dict) -> Path:
+    """Write ``report`` to ``path`` atomically (a temporary file, then ``os.replace``)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(report, indent=2) + "\n")
+    os.replace(tmp, path)
+    return path
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:

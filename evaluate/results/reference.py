@@ -6,10 +6,10 @@ Extra files (``RESULTS/compare/``, each a ``python -m evaluate.compare`` report,
 - ``reference_N{N}_K3_holonomic.json``: the oracle (``planners/oracle.py``) beside RVO and GAP, and at N = 3
   the paper-literal variants ``rvo-keep`` and ``gap-greedy`` (``planners/variants.py``). These rows fill in the
   configuration's methods; the "Reference rows" section compares them on the episodes both methods solved.
-- ``safety_{mode}_N{N}_K3_holonomic.json``: RVO and MARL+RVO under ``--safety vo`` (the paper's layer alone:
-  the min projection without the braking fallback) and RVO under ``--safety min``; MARL+RVO's own mode is
-  ``min``, measured in the configuration's comparison file. They give Table I's "MARL+RVO, the paper's VO layer
-  only" rows and the measured effect of the brake. Nothing here is hard-coded: a retrained MARL+RVO changes its
+- ``safety_{mode}_N{N}_K3_holonomic.json``: RVO, MARL+RVO and the older assignment-shaped MARL+RVO under
+  ``--safety vo`` (the paper's layer alone: the min projection without the braking fallback) and under
+  ``--safety min`` (with the fallback; the learned methods' own mode). They give Table I's "MARL+RVO, the
+  paper's VO layer only" rows and the measured effect of the brake. Nothing here is hard-coded: a retrained MARL+RVO changes its
   checkpoint hash, which marks these files stale.
 """
 
@@ -27,6 +27,7 @@ from toolkit.methods import ConfigKey
 REFERENCE_METHODS = ("oracle", "rvo-keep", "gap-greedy")
 VO_ONLY = "vo"  # the paper's layer alone (evaluate.compare --safety vo)
 VO_ONLY_LABEL = "MARL+RVO, the paper's VO layer only"
+SAFETY_METHODS = ("rvo", "marl-rvo", "marl-rvo-assigned")  # the --safety vo / min runs
 
 
 @dataclass(frozen=True)
@@ -54,8 +55,8 @@ def extra_runs() -> tuple[ExtraRun, ...]:
     for n in (3, 4, 5):
         key = ConfigKey(n, PAPER_OBSTACLES, "holonomic")
         if VO_ONLY in SAFETY_MODES:
-            runs.append(ExtraRun(f"safety_{VO_ONLY}", key, ("rvo", "marl-rvo"), VO_ONLY))
-        runs.append(ExtraRun("safety_min", key, ("rvo",), "min"))
+            runs.append(ExtraRun(f"safety_{VO_ONLY}", key, SAFETY_METHODS, VO_ONLY))
+        runs.append(ExtraRun("safety_min", key, SAFETY_METHODS, "min"))
     return tuple(runs)
 
 
@@ -219,7 +220,8 @@ def section_safety(results: Results, episodes: int, workers: int = 2) -> list[st
     rows = []
     for robots in (3, 4, 5):
         entry = results.configs.get(ConfigKey(robots, PAPER_OBSTACLES, "holonomic"))
-        for method in ("rvo", "marl-rvo"):
+        methods = ordered({m for m, _ in entry.variants} | {"marl-rvo"}) if entry else []
+        for method in methods:
             paper_only, ours = _variant(entry, method, VO_ONLY), _variant(entry, method, "min")
             if paper_only is None and ours is None:
                 continue

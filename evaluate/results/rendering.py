@@ -11,13 +11,15 @@ import re
 from pathlib import Path
 from typing import Any
 
-from evaluate.results.claims import (CITE_SETUP, CITE_TABLE, COMPARABLE, PAPER_COLLISIONS, PAPER_OBSTACLES,
-                                     PAPER_RUNS, TARGET_SUCCESS, Claim, claims)
+from evaluate.results.claims import (CITE_SETUP, CITE_TABLE, COMPARABLE, MIN_SUCCESSES, PAPER_COLLISIONS,
+                                     PAPER_OBSTACLES, PAPER_RUNS, TARGET_SUCCESS, Claim, claims)
 from evaluate.results.figures import figure_commands
 from evaluate.results.formatting import fmt, name, ordered, pct, table
 from evaluate.results.loading import (EPISODES, LEARNED, MADDPG_BENCH, RUN_CONFIGS, Results, ResultsError,
                                       bench_command, compare_command, load_json, ordered_configs, recorded_cpu,
                                       recorded_machine, report_command, show, stale_reason)
+from evaluate.results.reference import (brakes_cells, section_reference, section_safety, success_cell, time_cell,
+                                        vo_only_rows)
 from toolkit.checkpoint import machine_info
 from toolkit.methods import ConfigKey, default_compare_methods
 
@@ -95,12 +97,16 @@ def section_missing(results: Results, episodes: int) -> list[str]:
 
 def section_main_tables(results: Results) -> list[str]:
     lines = ["## Results per configuration", "",
-             "Time to goal is over successful episodes only (success: every goal covered, no collision). "
-             "Collisions: new contacts; collision episodes: episodes with at least one. Step: policy time per step.", ""]
+             "Time to goal is over successful episodes only (success: every goal covered, no collision): its mean "
+             "with a 95% bootstrap interval and the number n of episodes it rests on. Success: 95% Wilson interval. "
+             "Collisions: new contacts; collision episodes: episodes with at least one. Brakes: robot-steps the "
+             "braking fallback stopped (the paper has no such fallback), per episode and as a share of all "
+             "robot-steps. Step: policy time per environment-step (ms).", ""]
     if not results.configs:
         return lines + ["No comparison files."]
-    header = ["method", "episodes", "success", "collisions", "collision episodes", "time to goal mean (s)",
-              "median (s)", "IQR p25–p75 (s)", "projections / episode", "step (ms)", "file"]
+    header = ["method", "episodes", "success [95% CI]", "collisions", "collision episodes",
+              "time to goal mean [95% CI] (s)", "median (s)", "IQR p25–p75 (s)", "projections / episode",
+              "brakes / episode", "braked robot-steps", "step (ms)", "file"]
     for key in ordered_configs(results):
         entry = results.configs[key]
         lines += [f"### {key.label} (`{key.name}`)", ""]
@@ -108,10 +114,10 @@ def section_main_tables(results: Results) -> list[str]:
         for method in ordered(entry.methods):
             m = entry.methods[method]
             r, t = m.record, m.record["time_to_goal"]
-            rows.append([name(method), str(r["episodes"]), pct(r["success_rate"]), str(r["collisions"]),
-                         str(r["collision_episodes"]), fmt(t["mean"]), fmt(t["median"]),
+            rows.append([name(method), str(r["episodes"]), success_cell(m), str(r["collisions"]),
+                         str(r["collision_episodes"]), time_cell(m), fmt(t["median"]),
                          f"{fmt(t['p25'])}–{fmt(t['p75'])}", fmt(float(r["projections_per_episode"]), 1),
-                         fmt(float(r["step_ms"]), 4), f"`{m.path.name}`"])
+                         *brakes_cells(m), fmt(float(r["step_ms"]), 4), f"`{m.path.name}`"])
         lines += table(header, rows) if rows else ["No method measured."]
         not_run = [m for m in default_compare_methods(results.checkpoints_dir) if m not in entry.methods]
         if not_run:
@@ -138,6 +144,7 @@ def section_paper_table(results: Results) -> list[str]:
             else:
                 ours = [str(m.record["collisions"]), str(m.record["collision_episodes"]), str(m.record["episodes"])]
             rows.append([name(method), str(robots), "not reported" if paper is None else str(paper), *ours])
+    rows += vo_only_rows(results)  # from the --safety vo runs of MARL+RVO (safety_vo_<key>.json)
     return lines + table(["method", "robots", "paper collisions", "our collisions", "our collision episodes",
                           "our episodes"], rows)
 
@@ -147,7 +154,9 @@ def section_claims(claim_list: list[Claim]) -> list[str]:
              "Verdicts computed from the tables below. Time to goal counts successful episodes only; two methods "
              "are compared on the episodes both solved when both files list per-episode outcomes, otherwise on "
              f"each one's mean. 'Comparable': at most {1 + COMPARABLE:.2f} × the peer's time; 'converged': "
-             f"success ≥ {pct(TARGET_SUCCESS)}.", ""]
+             f"success ≥ {pct(TARGET_SUCCESS)}. A time comparison resting on fewer than {MIN_SUCCESSES} successful "
+             "episodes of a method is **inconclusive**; a claim holds only when every comparison is conclusive "
+             "and supports it.", ""]
     lines += table(["claim", "paper", "verdict"], [[c.text, c.citation, f"**{c.verdict}**"] for c in claim_list])
     for c in claim_list:
         lines += ["", f"- {c.text}: **{c.verdict}**"]
@@ -350,6 +359,9 @@ def section_differences(results: Results, claim_list: list[Claim], notes: Path |
         if c.verdict == "does not hold":
             failing = [e for e in c.evidence if e.endswith("does not hold")]
             items.append(f"Claim '{c.text}' ({c.citation}) does not hold: " + "; ".join(failing) + ".")
+        elif c.verdict == "inconclusive":
+            thin = [e for e in c.evidence if e.endswith("inconclusive")]
+            items.append(f"Claim '{c.text}' ({c.citation}) is inconclusive: " + "; ".join(thin) + ".")
     for key in ordered_configs(results):
         for method in LEARNED:
             m = results.configs[key].methods.get(method)
@@ -390,7 +402,8 @@ def render(results: Results, figures_dir: Path, out: Path, notes: Path | None, g
               "reproduced with this toolkit. Generated by `python -m evaluate.results` from the result files; "
               "do not edit by hand.", "", f"Generated on {generated_on}."],
              section_machine(results), section_commands(results, render_command), section_paper_table(results),
-             section_claims(claim_list), section_main_tables(results), section_missing(results, episodes),
+             section_claims(claim_list), section_main_tables(results), section_reference(results, episodes),
+             section_safety(results, episodes), section_missing(results, episodes),
              section_setup(results), section_training(results, out_dir), section_bench(results),
              section_figures(figures_dir, out_dir, results.results_dir), section_differences(results, claim_list, notes)]
     return "\n\n".join("\n".join(p) for p in parts) + "\n"
