@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -93,3 +94,23 @@ def test_safety_section_measures_the_brake(tree: Path) -> None:
     commands = [r.command(tree / "results", 500, 2) for r in extra_runs() if r.safety == "min"]
     assert commands and all("--safety min" in c for c in commands)
     assert any(c in section for c in commands)
+
+
+def test_extra_files_go_stale_when_a_checkpoint_is_shipped(tree: Path) -> None:
+    from evaluate.results.reference import extra_stale_reason
+
+    run = next(r for r in extra_runs() if r.safety == "vo" and r.key.robots == 3)
+    path = run.path(tree / "results")
+    data = json.loads(path.read_text())
+    data["methods"]["marl-rvo-assigned"] = data["methods"].pop("marl-rvo")
+    data["skipped"] = {"marl-rvo": "no checkpoint"}  # as measured before MARL+RVO was shipped
+    write(path, data)
+    loaded = res.load_results(tree / "results", tree / "checkpoints")
+    assert extra_stale_reason(run, loaded, 500) is None
+    write(tree / "checkpoints" / "marl-rvo" / "N3_K3_holonomic" / "meta.json", {"files": {"model.pt": "abc"}})
+    loaded = res.load_results(tree / "results", tree / "checkpoints")
+    assert extra_stale_reason(run, loaded, 500) == "skipped marl-rvo but a checkpoint is shipped now"
+    data["provenance"] = {"checkpoints": {"marl-rvo": "old"}}
+    write(path, data)
+    loaded = res.load_results(tree / "results", tree / "checkpoints")
+    assert extra_stale_reason(run, loaded, 500) == "checkpoint changed since the run: marl-rvo"

@@ -74,11 +74,15 @@ def extra_stale_reason(run: ExtraRun, results: Results, episodes: int) -> str | 
         return f"methods not run: {', '.join(absent)}"
     provenance = data.get("provenance") or {}
     recorded = provenance.get("checkpoints") if isinstance(provenance, dict) else None
+    current = {m: h for m, h in checkpoint_hashes(results.checkpoints_dir, run.key).items() if m in run.methods}
     if isinstance(recorded, dict):
-        current = {m: h for m, h in checkpoint_hashes(results.checkpoints_dir, run.key).items() if m in run.methods}
         changed = sorted(m for m in set(current) | set(recorded) if current.get(m) != recorded.get(m))
         if changed:
             return f"checkpoint changed since the run: {', '.join(changed)}"
+    else:
+        shipped = sorted(m for m in current if m in data.get("skipped", {}))
+        if shipped:
+            return f"skipped {', '.join(shipped)} but a checkpoint is shipped now"
     return None
 
 
@@ -200,8 +204,14 @@ def section_safety(results: Results, episodes: int, workers: int = 2) -> list[st
     worlds = [d["config"]["world"] for e in results.configs.values() for _, d in e.files]
     vo = (worlds[0].get("velocity_obstacle") or {}) if worlds else {}
     margin = worlds[0].get("collision_margin") if worlds else None
-    sharpness = sorted({str((r["meta"].get("world") or {}).get("velocity_obstacle", {}).get("sigmoid_sharpness"))
-                        for r in results.checkpoints if r["method"] == "marl-rvo"} - {"None"})
+    trained: dict[str, set[str]] = {}  # method -> sharpness values of its checkpoints trained with the sigmoid
+    for r in results.checkpoints:
+        world = r["meta"].get("world") or {}
+        c = (world.get("velocity_obstacle") or {}).get("sigmoid_sharpness")
+        if world.get("safety") == "sigmoid" and c is not None:
+            trained.setdefault(r["method"], set()).add(fmt(float(c), 0))
+    sharpness = [f"{', '.join(sorted(values, key=float))} ({name(m)})" for m, values in
+                 ((m, trained[m]) for m in ordered(trained))]
     lines = ["## The safety layer against the paper", "",
              "The paper's layer projects each robot's velocity out of the velocity obstacles of its neighbours "
              "(sigmoid projection in training, min projection at inference). Ours differs as follows.", "",
@@ -214,8 +224,8 @@ def section_safety(results: Results, episodes: int, workers: int = 2) -> list[st
              "exactly and every robot of a pair that would come closer than δ is stopped. Its effect is measured "
              "below (collisions with the paper's layer alone, `--safety vo`, against ours, `--safety min`); how "
              "often it fires under every method's own safety mode is in the brakes columns of the tables above.",
-             "- The training sigmoid's sharpness c is not given in the paper; the shipped MARL+RVO checkpoints were "
-             f"trained with c = {', '.join(sharpness) or '– (no shipped checkpoint)'}. Not measured (it would need "
+             "- The training sigmoid's sharpness c is not given in the paper; the shipped checkpoints trained with the "
+             f"sigmoid projection used c = {'; '.join(sharpness) or '– (none shipped)'}. Not measured (it would need "
              "retraining).", ""]
     rows = []
     for robots in (3, 4, 5):
