@@ -458,6 +458,18 @@ class MADDPGTrainer:
     def action_dim(self) -> int:
         return self.world.action_dim
 
+    @property
+    def updates(self) -> int:
+        """Gradient rounds so far."""
+        return int(self.agent.updates)
+
+    def scalars(self) -> dict[str, float]:
+        """The last update's losses and norms and the exploration noise, for the training log."""
+        return {**self.last_metrics, "train/noise_std": self.noise_std()}
+
+    def set_logger(self, folder: str) -> None:
+        """MADDPG logs through ``scalars`` only (the training CLI writes them)."""
+
     # exploration schedule
     def noise_std(self) -> float:
         c = self.config

@@ -114,31 +114,8 @@ class Trainer(Protocol):
              replay: Mapping[str, torch.Tensor] | None = None) -> None: ...
 
 
-class MADDPGRunner(MADDPGTrainer):
-    """``MADDPGTrainer`` with the members of ``Trainer`` it does not define itself (sizes, update count,
-    scalars, logger); delete once ``toolkit/maddpg.py`` provides them."""
-
-    @property
-    def obs_dim(self) -> int:
-        return self.world.obs_dim
-
-    @property
-    def action_dim(self) -> int:
-        return self.world.action_dim
-
-    @property
-    def updates(self) -> int:
-        return int(self.agent.updates)
-
-    def scalars(self) -> dict[str, float]:
-        return {**self.last_metrics, "train/noise_std": self.noise_std()}
-
-    def set_logger(self, folder: str) -> None:
-        """MADDPG logs through ``scalars`` only."""
-
-
 TRAINERS: dict[str, tuple[type[DictConfig], type[Trainer]]] = {
-    "maddpg": (MADDPGConfig, MADDPGRunner),
+    "maddpg": (MADDPGConfig, MADDPGTrainer),
     "ppo": (CPPOConfig, CPPOTrainer),
 }
 """Learner registry: algorithm name (the table of methods' ``algorithm``) -> (config dataclass, trainer class)."""
