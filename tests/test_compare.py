@@ -152,7 +152,11 @@ def test_scenario_file_errors(tmp_path: Path, capsys: pytest.CaptureFixture) -> 
     mixed = {"scenarios": [HEAD_ON["scenarios"][0], {"starts": [[0.0, 0.5]], "goals": [[0.0, -0.5, 0.0]]}]}
     (tmp_path / "mixed.yaml").write_text(json.dumps(mixed))  # JSON is YAML
     (tmp_path / "head_on.json").write_text(json.dumps(HEAD_ON))
-    for argv, message in ((["--scenario", str(tmp_path / "mixed.yaml")], "same numbers of robots and obstacles"),
+    ring = [[0.3 * np.cos(a), 0.3 * np.sin(a)] for a in np.arange(6) * np.pi / 3]  # six obstacles around (0, 0)
+    walled = {"starts": [[0.8, 0.8]], "goals": [[0.0, 0.0, 0.0]], "obstacles": [[x, y, 0.16] for x, y in ring]}
+    (tmp_path / "walled.json").write_text(json.dumps(walled))
+    for argv, message in ((["--scenario", str(tmp_path / "walled.json")], "goals[0] at [0.0, 0.0] is walled in"),
+                          (["--scenario", str(tmp_path / "mixed.yaml")], "same numbers of robots and obstacles"),
                           (["--scenario", str(tmp_path / "none.json")], "cannot read it"),
                           (["--scenario", str(tmp_path / "head_on.json"), "--robots", "3"], "--robots 3"),
                           (["--scenario", str(tmp_path / "head_on.json"), "--episodes", "5"], "one episode each")):
