@@ -11,10 +11,11 @@ the three places that decide it: the safety projection inflates every combined r
 within it of the contact distance is *touching*: its velocity obstacle is the half-plane of separating
 and tangential relative velocities), the braking fallback keeps every pair at or above the contact
 distance and brakes only motions that reduce a gap there (``env_conflicts``: a touching pair may always
-move apart), and the contact check counts a collision only when a gap drops more than the tolerance
-below the margin (``env_contacts``). Floating-point rounding of the position update (about 1e-16 m a
-step) therefore never accumulates into a counted collision, and a pair that rounding left a hair
-inside the contact distance is never frozen there.
+move apart), and the contact check (``env_contacts``) starts a contact only when a gap drops more than
+the tolerance below the margin; a contact then lasts until the gap is back at the margin (so a pair
+in contact that wobbles within the tolerance is one contact, not several). Floating-point rounding of
+the position update (about 1e-16 m a step) therefore never becomes a counted collision, and a pair
+that rounding left a hair inside the contact distance is never frozen there.
 """
 
 from __future__ import annotations
@@ -78,11 +79,13 @@ def min_distance_along(px: float, py: float, dx: float, dy: float) -> float:
 @njit(cache=True)
 def env_contacts(b: int, positions: np.ndarray, displacements: np.ndarray, obstacle_centres: np.ndarray,
                  obstacle_radii: np.ndarray, robot_radius: float, margin: float, bound: float, tolerance: float,
+                 before_robot: np.ndarray, before_obstacle: np.ndarray, before_wall: np.ndarray,
                  robot_robot: np.ndarray, robot_obstacle: np.ndarray, robot_wall: np.ndarray) -> None:
-    """Fill environment ``b``'s rows of the three contact arrays (see ``swept_contacts``)."""
+    """Fill environment ``b``'s rows of the three contact arrays (see ``swept_contacts``); ``before_*`` are
+    the contacts of the previous step (a pair in contact there stays in contact up to the margin itself)."""
     n, k = positions.shape[1], obstacle_centres.shape[1]
-    pair = 2.0 * robot_radius + margin - tolerance
-    wall = robot_radius + margin - tolerance
+    pair = 2.0 * robot_radius + margin
+    wall = robot_radius + margin
     for i in range(n):
         xi, yi = positions[b, i, 0], positions[b, i, 1]
         ux, uy = displacements[b, i, 0], displacements[b, i, 1]
@@ -90,13 +93,15 @@ def env_contacts(b: int, positions: np.ndarray, displacements: np.ndarray, obsta
         for j in range(i + 1, n):
             d = min_distance_along(positions[b, j, 0] - xi, positions[b, j, 1] - yi,
                                    displacements[b, j, 0] - ux, displacements[b, j, 1] - uy)
-            robot_robot[b, i, j] = robot_robot[b, j, i] = d < pair
+            slack = 0.0 if before_robot[b, i, j] else tolerance
+            robot_robot[b, i, j] = robot_robot[b, j, i] = d < pair - slack
         for o in range(k):
             d = min_distance_along(xi - obstacle_centres[b, o, 0], yi - obstacle_centres[b, o, 1], ux, uy)
-            robot_obstacle[b, i, o] = d < wall + obstacle_radii[b, o]
+            slack = 0.0 if before_obstacle[b, i, o] else tolerance
+            robot_obstacle[b, i, o] = d < wall + obstacle_radii[b, o] - slack
         # the distance to a wall is linear along the segment: its minimum is at an end point
         reach = max(abs(xi), abs(yi), abs(xi + ux), abs(yi + uy))
-        robot_wall[b, i] = bound - reach < wall
+        robot_wall[b, i] = bound - reach < wall - (0.0 if before_wall[b, i] else tolerance)
 
 
 @njit(cache=True)
@@ -133,10 +138,11 @@ def env_conflicts(b: int, positions: np.ndarray, displacements: np.ndarray, obst
 @njit(cache=True)
 def _swept_contacts(positions: np.ndarray, displacements: np.ndarray, obstacle_centres: np.ndarray,
                     obstacle_radii: np.ndarray, robot_radius: float, margin: float, bound: float, tolerance: float,
+                    before_robot: np.ndarray, before_obstacle: np.ndarray, before_wall: np.ndarray,
                     robot_robot: np.ndarray, robot_obstacle: np.ndarray, robot_wall: np.ndarray) -> None:
     for b in range(positions.shape[0]):
         env_contacts(b, positions, displacements, obstacle_centres, obstacle_radii, robot_radius, margin, bound,
-                     tolerance, robot_robot, robot_obstacle, robot_wall)
+                     tolerance, before_robot, before_obstacle, before_wall, robot_robot, robot_obstacle, robot_wall)
 
 
 def empty_contacts(batch: int, robots: int, obstacles: int) -> Contacts:
@@ -147,17 +153,20 @@ def empty_contacts(batch: int, robots: int, obstacles: int) -> Contacts:
 
 def swept_contacts(positions: np.ndarray, displacements: np.ndarray, obstacle_centres: np.ndarray,
                    obstacle_radii: np.ndarray, robot_radius: float, margin: float, bound: float,
-                   tolerance: float = CONTACT_TOLERANCE) -> Contacts:
-    """Pairs whose surface gap drops below ``margin - tolerance`` at any instant of the straight-line step.
+                   tolerance: float = CONTACT_TOLERANCE, previous: Contacts | None = None) -> Contacts:
+    """Pairs in contact during the straight-line step: their surface gap drops below ``margin - tolerance``
+    at some instant, or below ``margin`` for pairs in contact in ``previous`` (the last step's contacts).
 
     ``positions``, ``displacements`` ``(B, N, 2)`` m; ``obstacle_centres`` ``(B, K, 2)``; ``obstacle_radii``
     ``(B, K)``. Robot pairs collide below ``2R + margin``, robot/obstacle below ``R + r + margin``,
     robot/wall when the centre comes within ``R + margin`` of the boundary, each less ``tolerance`` (m,
-    default ``CONTACT_TOLERANCE``: gaps within it count as touching, see the module docstring).
+    default ``CONTACT_TOLERANCE``: gaps within it count as touching, see the module docstring) for a new
+    contact.
     """
     b, n, _ = positions.shape
     contacts = empty_contacts(b, n, obstacle_centres.shape[1])
+    before = empty_contacts(b, n, obstacle_centres.shape[1]) if previous is None else previous
     _swept_contacts(np.ascontiguousarray(positions, dtype=np.float64), np.ascontiguousarray(displacements, dtype=np.float64),
                     np.ascontiguousarray(obstacle_centres, dtype=np.float64), np.ascontiguousarray(obstacle_radii, dtype=np.float64),
-                    float(robot_radius), float(margin), float(bound), float(tolerance), *contacts)
+                    float(robot_radius), float(margin), float(bound), float(tolerance), *before, *contacts)
     return contacts

@@ -73,19 +73,22 @@ class SafetyLayer:
 
     def apply(self, positions: np.ndarray, current_velocities: np.ndarray, commanded: np.ndarray,
               direction: np.ndarray | None, obstacle_centres: np.ndarray,
-              obstacle_radii: np.ndarray, bounds: tuple[np.ndarray, np.ndarray] | None = None) -> SafetyResult:
+              obstacle_radii: np.ndarray, bounds: tuple[np.ndarray, np.ndarray] | None = None,
+              previous: Contacts | None = None) -> SafetyResult:
         """Safe velocities ``(B, N, 2)`` from commanded ones.
 
         ``positions``/``current_velocities`` ``(B, N, 2)`` describe the state at the start of the step
         (neighbours' current velocities are the velocity-obstacle apexes); ``direction`` ``(B, N, 2)``
         restricts non-holonomic robots to one line; ``bounds`` (lower, upper) ``(B, N, 2)`` m/s is the
-        box of velocities a model of bounded acceleration can reach (point 5 of the module docstring).
+        box of velocities a model of bounded acceleration can reach (point 5 of the module docstring);
+        ``previous`` are the last step's contacts (``envs.collision.swept_contacts``).
         """
         c = self.config
         b, n, _ = positions.shape
         if c.safety == "none":
             no = np.zeros((b, n), dtype=bool)
-            return SafetyResult(commanded, no, no, self.contacts(positions, commanded, obstacle_centres, obstacle_radii))
+            return SafetyResult(commanded, no, no, self.contacts(positions, commanded, obstacle_centres, obstacle_radii,
+                                                                 previous))
         # VOs built per robot inside the kernel and projected; the sigmoid output of non-holonomic
         # robots is moved back onto their feasible line (v . d) d there as well.
         projection = "min" if c.safety == "vo" else c.safety
@@ -97,19 +100,22 @@ class SafetyLayer:
             velocity = np.where(result.projected[..., None], clip_to_bounds(velocity, bounds, c.max_speed), velocity)
         if c.safety == "vo":  # the paper's layer alone: no fallback, contacts as they come
             return SafetyResult(velocity, result.projected, np.zeros((b, n), dtype=bool),
-                                self.contacts(positions, velocity, obstacle_centres, obstacle_radii))
-        velocity, braked, contacts = self.brake_conflicts(positions, velocity, obstacle_centres, obstacle_radii)
+                                self.contacts(positions, velocity, obstacle_centres, obstacle_radii, previous))
+        velocity, braked, contacts = self.brake_conflicts(positions, velocity, obstacle_centres, obstacle_radii,
+                                                          previous)
         return SafetyResult(velocity, result.projected, braked, contacts)
 
     def contacts(self, positions: np.ndarray, velocity: np.ndarray, obstacle_centres: np.ndarray,
-                 obstacle_radii: np.ndarray) -> Contacts:
-        """Swept contacts of the step that moves every robot at ``velocity`` for ``dt``."""
+                 obstacle_radii: np.ndarray, previous: Contacts | None = None) -> Contacts:
+        """Swept contacts of the step that moves every robot at ``velocity`` for ``dt`` (``previous``: the
+        last step's contacts)."""
         c = self.config
         return swept_contacts(positions, velocity * c.dt, obstacle_centres, obstacle_radii, c.robot_radius,
-                              c.collision_margin, c.bound)
+                              c.collision_margin, c.bound, CONTACT_TOLERANCE, previous)
 
     def brake_conflicts(self, positions: np.ndarray, velocity: np.ndarray, obstacle_centres: np.ndarray,
-                        obstacle_radii: np.ndarray) -> tuple[np.ndarray, np.ndarray, Contacts]:
+                        obstacle_radii: np.ndarray, previous: Contacts | None = None
+                        ) -> tuple[np.ndarray, np.ndarray, Contacts]:
         """Stop moving robots whose swept motion conflicts until none does (at most ``N`` rounds).
 
         Returns the velocities, which robots were braked ``(B, N)``, and the swept contacts of the
@@ -121,17 +127,19 @@ class SafetyLayer:
         displacements = velocity * c.dt
         braked = np.zeros((b, n), dtype=np.bool_)
         contacts = empty_contacts(b, n, obstacle_centres.shape[1])
+        before = empty_contacts(b, n, obstacle_centres.shape[1]) if previous is None else previous
         _brake_conflicts(np.ascontiguousarray(positions, dtype=np.float64), velocity, displacements,
                          np.ascontiguousarray(obstacle_centres, dtype=np.float64),
                          np.ascontiguousarray(obstacle_radii, dtype=np.float64), c.robot_radius,
-                         c.collision_margin, c.bound, CONTACT_TOLERANCE, braked, *contacts)
+                         c.collision_margin, c.bound, CONTACT_TOLERANCE, *before, braked, *contacts)
         return velocity, braked, contacts
 
 
 @njit(cache=True)
 def _brake_conflicts(positions: np.ndarray, velocity: np.ndarray, displacements: np.ndarray,
                      obstacle_centres: np.ndarray, obstacle_radii: np.ndarray, robot_radius: float, margin: float,
-                     bound: float, tolerance: float, braked: np.ndarray, robot_robot: np.ndarray,
+                     bound: float, tolerance: float, before_robot: np.ndarray, before_obstacle: np.ndarray,
+                     before_wall: np.ndarray, braked: np.ndarray, robot_robot: np.ndarray,
                      robot_obstacle: np.ndarray, robot_wall: np.ndarray) -> None:
     """Per environment: check the joint step for conflicts, stop every moving robot in one, repeat (at most
     N + 1 checks); then fill the contact arrays with the swept contacts of the final motion."""
@@ -157,4 +165,4 @@ def _brake_conflicts(positions: np.ndarray, velocity: np.ndarray, displacements:
             if not stopped:
                 break
         env_contacts(b, positions, displacements, obstacle_centres, obstacle_radii, robot_radius, margin, bound,
-                     tolerance, robot_robot, robot_obstacle, robot_wall)
+                     tolerance, before_robot, before_obstacle, before_wall, robot_robot, robot_obstacle, robot_wall)

@@ -146,7 +146,7 @@ class World:
         noise = standard_normal(self.noise_keys, self.steps, (c.robots, self.action_dim))
         command = self.dynamics.command(self.headings, self.angular_velocities, actions, noise, self.velocities)
         safe = self.safety.apply(self.positions, self.velocities, command.velocity, command.direction,
-                                 self.obstacle_centres, self.obstacle_radii, command.bounds)
+                                 self.obstacle_centres, self.obstacle_radii, command.bounds, self._contacts)
         displacement = safe.velocity * c.dt
         contacts = safe.contacts
         new_contacts = contacts.count(previous=self._contacts)

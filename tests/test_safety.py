@@ -175,6 +175,16 @@ def test_contacts_count_below_the_shared_tolerance_only() -> None:
         assert swept_contacts(positions, still, *none).robot_robot[0, 0, 1] == counted
     for function in (project_world, disk_and_wall_obstacles):
         assert inspect.signature(function).parameters["inflation"].default == CONTACT_TOLERANCE
+    # a contact lasts until the gap is back at the margin: wobbling within the tolerance is one contact
+    deep, shallow, clear = (np.array([[[0.0, 0.0], [pair - depth, 0.0]]]) for depth in (2e-6, 5e-7, 0.0))
+    first = swept_contacts(deep, still, *none)
+    wobble = swept_contacts(shallow, still, *none, previous=first)
+    assert wobble.robot_robot[0, 0, 1] and wobble.count(previous=first)[0] == 0
+    again = swept_contacts(deep, still, *none, previous=wobble)
+    assert again.count(previous=wobble)[0] == 0
+    apart = swept_contacts(clear, still, *none, previous=again)
+    assert not apart.robot_robot[0, 0, 1]
+    assert swept_contacts(deep, still, *none, previous=apart).count(previous=apart)[0] == 1
 
 
 def packed_world(dynamics: str, envs: int = 8, seed: int = 0) -> World:
