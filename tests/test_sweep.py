@@ -171,6 +171,7 @@ def test_settings_merge_from_defaults_to_method_to_grid(tmp_path) -> None:
 
 # --- running sweeps ----------------------------------------------------------------------------------
 @needs_ray
+@pytest.mark.slow  # runs real sweeps (subprocesses, Ray): the CI command runs it, the quick subset does not
 def test_smoke_sweep_on_a_local_ray_with_two_cpus(ray_smoke: Path) -> None:
     assert_finished(ray_smoke, SMOKE)
     (start_a, end_a), (start_b, end_b) = (attempt(ray_smoke, t) for t in SMOKE)
@@ -182,6 +183,7 @@ def test_smoke_sweep_on_a_local_ray_with_two_cpus(ray_smoke: Path) -> None:
 
 
 @needs_ray
+@pytest.mark.slow  # runs real sweeps (subprocesses, Ray): the CI command runs it, the quick subset does not
 def test_rerunning_a_finished_sweep_skips_every_trial(ray_smoke: Path) -> None:
     before = {t: ((ray_smoke / t / "results.json").stat().st_mtime_ns, (ray_smoke / t / "command.txt").read_text())
               for t in SMOKE}
@@ -193,6 +195,7 @@ def test_rerunning_a_finished_sweep_skips_every_trial(ray_smoke: Path) -> None:
                       for t in SMOKE}
 
 
+@pytest.mark.slow  # runs real sweeps (subprocesses, Ray): the CI command runs it, the quick subset does not
 def test_local_backend_runs_the_grid(local_smoke: Path) -> None:
     assert_finished(local_smoke, SMOKE)
     (start_a, end_a), (start_b, end_b) = (attempt(local_smoke, t) for t in SMOKE)
@@ -231,6 +234,7 @@ def test_local_pool_never_runs_more_threads_than_cpus(tmp_path, monkeypatch) -> 
 
 
 @needs_ray
+@pytest.mark.slow  # runs real sweeps (subprocesses, Ray): the CI command runs it, the quick subset does not
 def test_local_backend_and_ray_give_the_same_trial_folders(local_smoke: Path, ray_smoke: Path) -> None:
     def files(folder: Path) -> set[str]:
         return {str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file() and "tb" not in p.parts}
@@ -258,6 +262,7 @@ grids:
 
 
 @needs_ray
+@pytest.mark.slow  # runs real sweeps (subprocesses, Ray): the CI command runs it, the quick subset does not
 def test_an_interrupted_sweep_saves_every_trial_and_resumes(tmp_path) -> None:
     (tmp_path / "long.yaml").write_text(LONG)
     out = tmp_path / "out"
@@ -294,6 +299,7 @@ def test_an_interrupted_sweep_saves_every_trial_and_resumes(tmp_path) -> None:
 
 
 @needs_ray
+@pytest.mark.slow  # runs real sweeps (subprocesses, Ray): the CI command runs it, the quick subset does not
 def test_sweep_through_the_address_of_a_running_ray_head(tmp_path, local_smoke: Path) -> None:
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))

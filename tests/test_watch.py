@@ -17,23 +17,7 @@ from evaluate.compare import read_scenarios
 from evaluate.figures.trajectories import record_episodes
 
 HEAD_ON = {"starts": [[-0.5, 0.0], [0.5, 0.0]], "goals": [[0.5, 0.0, 0.0], [-0.5, 0.0, 3.14159]]}
-GOAL_INDEX = '''
-import numpy as np
-from envs.policy import Policy
-from planners.tracking import track
-
-
-class GoalIndex(Policy):
-    name = "goal-index"
-    safety = "min"
-
-    def act(self, world):
-        c = world.config
-        offset = world.goals[..., :2] - world.positions
-        distance = np.linalg.norm(offset, axis=-1, keepdims=True)
-        return track(world, offset / np.maximum(distance, 1e-9) * np.minimum(c.max_speed, distance / c.dt),
-                     world.goals[..., 2])
-'''
+from tests.test_compare import GOAL_INDEX  # noqa: E402  (the head-on planner of the compare tests)
 CONFIG = WorldConfig(robots=2, obstacles=0)
 
 

@@ -142,44 +142,9 @@ class MADDPGPolicy(LearnedPolicy):
         return act
 
 
-@register_policy
-class MARLPolicy(MADDPGPolicy):
-    """Vanilla MADDPG (the paper's MARL): no safety layer in training or at inference."""
-
-    name = "marl"
-    safety = METHODS[name].eval_safety
-
-
-@register_policy
-class MARLRVOPolicy(MADDPGPolicy):
-    """MARL+RVO (paper Algorithm 1): trained with the sigmoid VO projection, run with the min projection."""
-
-    name = "marl-rvo"
-    safety = METHODS[name].eval_safety
-
-
-@register_policy
-class MARLRVOAssignedPolicy(MADDPGPolicy):
-    """The ablation: MARL+RVO trained with an assignment-shaped, per-robot reward (not the paper's)."""
-
-    name = "marl-rvo-assigned"
-    safety = METHODS[name].eval_safety
-
-
-@register_policy
-class MARLAssignedPolicy(MADDPGPolicy):
-    """The ablation without a safety layer: MARL trained with the assignment-shaped reward (not the paper's)."""
-
-    name = "marl-assigned"
-    safety = METHODS[name].eval_safety
-
-
-@register_policy
 class CPPOPolicy(LearnedPolicy):
     """Centralized PPO: one SB3 ``ActorCriticPolicy`` on the joint observation, mean action."""
 
-    name = "cppo"
-    safety = METHODS[name].eval_safety
     algorithm = "ppo"
 
     def _build(self, checkpoint: Checkpoint) -> Callable[[np.ndarray], np.ndarray]:
@@ -197,3 +162,21 @@ class CPPOPolicy(LearnedPolicy):
             return np.asarray(actions, dtype=np.float64).reshape(b, robots, action_dim)
 
         return act
+
+
+POLICY_BASES: dict[str, type[LearnedPolicy]] = {"maddpg": MADDPGPolicy, "ppo": CPPOPolicy}
+"""Algorithm (the table of methods' ``algorithm``) -> the checkpoint-backed ``Policy`` that runs it."""
+
+
+def _register_learned_methods() -> None:
+    """One registered ``Policy`` per learned row of the table of methods that lives here: a new method of an
+    existing algorithm is its YAML and its row, nothing in this file."""
+    for method in METHODS.values():
+        if method.learned and method.module == __name__:
+            base = POLICY_BASES[method.algorithm]
+            register_policy(type(base.__name__.replace("Policy", "") + "_" + method.name.replace("-", "_"), (base,),
+                                 {"name": method.name, "safety": method.eval_safety, "__module__": __name__,
+                                  "__doc__": f"{method.label}: {base.__doc__.splitlines()[0]}"}))
+
+
+_register_learned_methods()

@@ -19,10 +19,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
+from envs.config import SAFETY_MODES
+
 ROOT = Path(__file__).resolve().parents[1]
 CHECKPOINT_ROOT = ROOT / "checkpoints"
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
-SAFETY_MODES: tuple[str, ...] = ("none", "sigmoid", "min")
 COMPARE_CHOICES: tuple[str, ...] = ("default", "shipped", "request")
 
 
