@@ -271,7 +271,7 @@ def test_an_interrupted_sweep_saves_every_trial_and_resumes(tmp_path) -> None:
                "--refresh", "0.5"]
     driver = subprocess.Popen(command, cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        deadline = time.monotonic() + 90
+        deadline = time.monotonic() + 300  # a hang guard, generous: Ray and the trial start slowly on a loaded machine
         while not (out / first / "latest" / "meta.json").is_file():  # mid-way: after its first checkpoint
             assert driver.poll() is None and time.monotonic() < deadline, "the trial never saved a checkpoint"
             time.sleep(0.2)
