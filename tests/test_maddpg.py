@@ -367,8 +367,8 @@ def test_warm_start_loads_a_smaller_teams_checkpoint_and_records_the_chain(tmp_p
     assert train.main(["marl-rvo", "--robots", "3", "--out", str(tmp_path / "n3"), *TINY_CLI]) == 0
     parent = load_checkpoint(tmp_path / "n3" / "latest")
     assert train.main(["marl-rvo", "--robots", "4", "--obstacles", "2", "--init-from", str(tmp_path / "n3" / "latest"),
-                       "--out", str(tmp_path / "n4"), *TINY_CLI[:-2], "--set", "learning_starts=100000",
-                       "--set", "buffer_size=100000"]) == 0  # no update: the networks stay the parent's
+                       "--out", str(tmp_path / "n4"), *TINY_CLI, "--set", "batch_size=100000"]) == 0
+    # (a batch larger than the buffer: no update ran, so the networks must still be exactly the parent's)
     child = load_checkpoint(tmp_path / "n4" / "latest")
     assert child.meta["parent"]["key"] == "N3_K3_holonomic" and child.meta["parent"]["steps"] == parent.meta["steps"]
     assert all(torch.equal(child.model[name], tensor) for name, tensor in parent.model.items())

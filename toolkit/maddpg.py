@@ -546,8 +546,9 @@ class MADDPGTrainer:
         """Restore networks (and, for resuming, optimizers, step counter, generators, replay buffer).
 
         Without ``training`` this is a warm start: the networks (actors, critics and their targets) are
-        loaded and everything else starts fresh; with ``"set"`` networks the checkpoint may come from a
-        different team size or obstacle count. Without a saved replay buffer the buffer refills:
+        loaded, the buffer is filled with ``learning_starts`` transitions of the loaded policy plus
+        exploration noise, and everything else starts fresh; with ``"set"`` networks the checkpoint may come
+        from a different team size or obstacle count. Without a saved replay buffer the buffer refills:
         ``learning_starts`` new transitions (collected with the restored policy plus exploration noise, not
         uniform actions) before updates resume. The environments restart on fresh scenarios drawn from
         ``(seed, steps)``.
@@ -555,7 +556,9 @@ class MADDPGTrainer:
         from toolkit.checkpoint import load_state_dict_checked
 
         load_state_dict_checked(self.agent, model, "resume")
-        if training is None:
+        if training is None:  # warm start: fill the buffer with the loaded policy (+ noise), not uniform actions
+            self.warmup_until = 0
+            self._refill(self.config.learning_starts)
             return
         self.agent.load_training_state(training)
         self.steps = int(training["steps"])
