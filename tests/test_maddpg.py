@@ -374,6 +374,10 @@ def test_warm_start_loads_a_smaller_teams_checkpoint_and_records_the_chain(tmp_p
     assert all(torch.equal(child.model[name], tensor) for name, tensor in parent.model.items())
     results = json.loads((tmp_path / "n4" / "results.json").read_text())
     assert results["chain_wall_time_s"] >= results["wall_time_s"] + parent.meta["wall_time_s"] - 0.2
+    from toolkit.ship import ship
+
+    record = (ship(tmp_path / "n4", tmp_path / "shipped") / "TRAINING.md").read_text()
+    assert "Warm start (curriculum) from" in record and "N3_K3_holonomic" in record and "whole chain" in record
     with pytest.raises(SystemExit, match="init-from"):  # an MLP checkpoint cannot start a set-network run
         train.main(["marl-rvo-assigned", "--robots", "4", "--init-from", str(tmp_path / "n3" / "latest"),
                     "--out", str(tmp_path / "bad"), *TINY_CLI])

@@ -60,6 +60,7 @@ def training_record(config: dict[str, Any], command: str, results: dict[str, Any
              f"(of {config['timesteps']:,} scheduled), on the machine recorded in `versions.json`.",
              f"- Training safety `{config['train_safety']}`, evaluation safety `{config['eval_safety']}`. Full "
              "configuration: `config.yaml` next to this file.",
+             *_parent_lines(config, results),
              f"- Selected on validation ({config['eval_episodes']} episodes, seed {config['eval_seed']}+i) at "
              f"{results.get('best_steps', evaluation.get('step', 0)):,} transitions, validation success "
              f"{100 * evaluation.get('success_rate', float('nan')):.1f}%.",
@@ -69,6 +70,18 @@ def training_record(config: dict[str, Any], command: str, results: dict[str, Any
         if key in results:
             lines.append("  " + _test_line(label, results[key]))
     return "\n".join(lines) + "\n"
+
+
+def _parent_lines(config: dict[str, Any], results: dict[str, Any]) -> list[str]:
+    """The warm-start record (``--init-from``): the parent and the whole chain's wall time."""
+    parent = config.get("parent")
+    if not parent:
+        return []
+    chain = results.get("chain_wall_time_s", results["wall_time_s"] + float(parent.get("chain_wall_time_s") or 0.0))
+    return [f"- Warm start (curriculum) from `{parent.get('checkpoint')}` ({parent.get('method')}, "
+            f"{parent.get('key')}, {parent.get('steps') or 0:,} transitions, its chain "
+            f"{float(parent.get('chain_wall_time_s') or 0.0) / 60:.1f} min of training). Wall time of the whole "
+            f"chain: {chain:.0f} s ({chain / 60:.1f} min)."]
 
 
 class ShipError(ValueError):
