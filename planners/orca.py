@@ -478,7 +478,7 @@ def solve_on_segment(lines: OrcaLines, target: np.ndarray, direction: np.ndarray
         candidates = np.concatenate([hard_low[:, None], hard_high[:, None], crossing], axis=1)
         candidates = np.where(np.isfinite(candidates), np.clip(candidates, hard_low[:, None], hard_high[:, None]),
                               hard_low[:, None])
-        worst = np.where(v[:, None, :], c[:, None, :] - candidates[:, :, None] * a[:, None, :], -np.inf).max(axis=2)
+        worst = np.where(v[:, None, :], c[:, None, :] - candidates[:, :, None] * a[:, None, :], -np.inf).max(axis=2, initial=-np.inf)
         best = candidates[np.arange(bad.size), np.argmin(worst, axis=1)]
         s[bad] = np.where(hard_ok, best, 0.0)
     return s[:, None] * direction, infeasible

@@ -155,3 +155,14 @@ def test_heading_law_settles_within_the_torque_limit() -> None:
         errors.append(np.abs((target - heading + np.pi) % (2 * np.pi) - np.pi))
     errors = np.array(errors)
     assert errors[-1].max() < 1e-6 and errors[-10:].max() < 1e-6
+
+
+def test_unicycle_rvo_survives_a_segment_with_only_hard_constraints() -> None:
+    """Regression: ``solve_on_segment`` reduced an empty set of soft lines (a row infeasible with only hard
+    obstacle/wall lines) and raised; the first episodes of ``evaluate.compare --methods rvo --dynamics
+    unicycle`` hit it."""
+    from evaluate.compare import main as compare_main
+
+    report = compare_main(["--methods", "rvo", "--dynamics", "unicycle", "--episodes", "2", "--workers", "1",
+                           "--no-progress"])
+    assert report["methods"]["rvo"]["collisions"] == 0
