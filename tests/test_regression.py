@@ -47,14 +47,16 @@ LEARNED_EPISODES = 100
 # (method, robots, obstacles, dynamics) -> (collisions, successes, total steps), evaluation seed 10000
 LEARNED_PINNED = {
     ("cppo", 3, 2, "holonomic"): (0, 0, 30000),
-    ("cppo", 3, 3, "holonomic"): (0, 3, 29408),
+    ("cppo", 3, 3, "holonomic"): (0, 95, 4529),
     ("cppo", 3, 3, "unicycle"): (0, 0, 30000),
     ("cppo", 3, 4, "holonomic"): (0, 0, 30000),
+    ("marl", 3, 3, "holonomic"): (152, 13, 17315),
     ("marl-assigned", 3, 2, "holonomic"): (178, 0, 30000),
     ("marl-assigned", 3, 3, "holonomic"): (213, 2, 28001),
     ("marl-assigned", 3, 4, "holonomic"): (256, 0, 30000),
     ("marl-assigned", 4, 3, "holonomic"): (340, 0, 30000),
     ("marl-assigned", 5, 3, "holonomic"): (449, 0, 30000),
+    ("marl-rvo", 4, 3, "holonomic"): (0, 13, 26802),
     ("marl-rvo-assigned", 3, 2, "holonomic"): (0, 62, 13688),
     ("marl-rvo-assigned", 3, 3, "holonomic"): (0, 93, 5343),
     ("marl-rvo-assigned", 3, 3, "unicycle"): (0, 0, 30000),
