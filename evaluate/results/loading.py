@@ -281,17 +281,22 @@ def stale_reason(entry: ConfigResults | None, key: ConfigKey, checkpoints_dir: P
               and m not in data.get("skipped", {})]
     if absent:
         return f"methods not run: {', '.join(absent)}"
-    current = checkpoint_hashes(checkpoints_dir, key)
+    return checkpoints_stale_reason(checkpoint_hashes(checkpoints_dir, key), data)
+
+
+def checkpoints_stale_reason(current: dict[str, str], data: dict[str, Any]) -> str | None:
+    """Why a result file ``data`` is stale given the checkpoints shipped now (``current``: method -> hash):
+    a recorded checkpoint changed, or (files that record none) a skipped method has one now; else None."""
     provenance = data.get("provenance")
-    if isinstance(provenance, dict) and isinstance(provenance.get("checkpoints"), dict):
-        changed = sorted(m for m in set(current) | set(provenance["checkpoints"])
-                         if current.get(m) != provenance["checkpoints"].get(m))
+    recorded = provenance.get("checkpoints") if isinstance(provenance, dict) else None
+    if isinstance(recorded, dict):
+        changed = sorted(m for m in set(current) | set(recorded) if current.get(m) != recorded.get(m))
         if changed:
             return f"checkpoint changed since the run: {', '.join(changed)}"
     else:
-        new = sorted(m for m in current if m in data.get("skipped", {}))
-        if new:
-            return f"skipped {', '.join(new)} but a checkpoint is shipped now"
+        shipped = sorted(m for m in current if m in data.get("skipped", {}))
+        if shipped:
+            return f"skipped {', '.join(shipped)} but a checkpoint is shipped now"
     return None
 
 

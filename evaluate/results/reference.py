@@ -20,8 +20,8 @@ from pathlib import Path
 
 from evaluate.results.claims import MIN_SUCCESSES, PAPER_COLLISIONS, PAPER_OBSTACLES
 from evaluate.results.formatting import fmt, name, ordered, pct, table
-from evaluate.results.loading import (ConfigResults, Measurement, Results, checkpoint_hashes, compare_command,
-                                      ordered_configs)
+from evaluate.results.loading import (ConfigResults, Measurement, Results, checkpoint_hashes, checkpoints_stale_reason,
+                                      compare_command, ordered_configs)
 from toolkit.methods import ConfigKey
 
 REFERENCE_METHODS = ("oracle", "rvo-keep", "gap-greedy")
@@ -72,18 +72,8 @@ def extra_stale_reason(run: ExtraRun, results: Results, episodes: int) -> str | 
     absent = [m for m in run.methods if m not in data["methods"] and m not in data.get("skipped", {})]
     if absent:
         return f"methods not run: {', '.join(absent)}"
-    provenance = data.get("provenance") or {}
-    recorded = provenance.get("checkpoints") if isinstance(provenance, dict) else None
     current = {m: h for m, h in checkpoint_hashes(results.checkpoints_dir, run.key).items() if m in run.methods}
-    if isinstance(recorded, dict):
-        changed = sorted(m for m in set(current) | set(recorded) if current.get(m) != recorded.get(m))
-        if changed:
-            return f"checkpoint changed since the run: {', '.join(changed)}"
-    else:
-        shipped = sorted(m for m in current if m in data.get("skipped", {}))
-        if shipped:
-            return f"skipped {', '.join(shipped)} but a checkpoint is shipped now"
-    return None
+    return checkpoints_stale_reason(current, data)
 
 
 # ---------------------------------------------------------------------------------------------- helpers
