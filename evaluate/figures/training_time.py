@@ -35,8 +35,9 @@ CSV_COLUMNS: tuple[str, ...] = ("run", "method", "robots", "obstacles", "dynamic
 
 
 def document_argv(results_dir: Path) -> list[str]:
-    """``evaluate.results --figures``: the full-budget runs of N = 3, 4, 5 (K = 3, holonomic, seed 0)."""
-    return ["--runs", str(training_records(results_dir) / "*_K3_holonomic_s0")]
+    """``evaluate.results --figures``: the full-budget runs of N = 3, 4, 5 (K = 3, holonomic, seed 0), time to
+    a 90% validation success rate (the project's target; warm-started runs with their parents' time)."""
+    return ["--runs", str(training_records(results_dir) / "*_K3_holonomic_s0"), "--target", "0.9"]
 
 
 _TOLERANCE = 1e-9  # success rates are ratios of episode counts: 0.9 * 0.9 must count as reaching 0.81
@@ -118,7 +119,7 @@ def plot(path: Path, results: Sequence[Convergence]) -> Path:
         ax.set_xticks(robot_counts)
         ax.set_xlim(robot_counts[0] - 0.5, robot_counts[-1] + 0.5)
         highest = max(c.convergence_minutes if c.converged else c.total_minutes for c in mine)
-        ax.set_ylim(0, 1.35 * highest or 1.0)  # head room for the legend
+        ax.set_ylim(0, 1.9 * highest or 1.0)  # head room for the legend
         ax.set(title=f"{dynamics}, {obstacles} obstacle{'s' if obstacles != 1 else ''}", xlabel="robots",
                ylabel="training time to convergence (min)")
         ax.grid(alpha=0.3)
