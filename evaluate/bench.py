@@ -201,8 +201,8 @@ def maddpg_updates(seconds: float) -> dict[str, dict[str, float]]:
     data in the buffer (K = 3).
 
     ``paper``: the paper's network (2-layer MLPs, hidden 128, one per robot, batch 1024); ``shipped``: the
-    shipped ``marl-rvo`` YAML's (size-agnostic set networks, its batch size); ``assigned``: the
-    ``marl-rvo-assigned`` YAML's (shared MLP, hidden 64).
+    shipped ``marl-rvo`` YAML's (one shared MLP with a robot one-hot, hidden 64, batch 256); ``set``: the
+    same YAML with the size-agnostic set networks at hidden 32 (the curriculum runs' setting).
     """
     from evaluate.bench_maddpg import measure_update_speed
     from toolkit.maddpg import MADDPGConfig
@@ -210,7 +210,7 @@ def maddpg_updates(seconds: float) -> dict[str, dict[str, float]]:
 
     variants = {"paper": MADDPGConfig(hidden=128, batch_size=1024),
                 "shipped": MADDPGConfig.from_dict(load_config("marl-rvo")["algo"]),
-                "assigned": MADDPGConfig.from_dict(load_config("marl-rvo-assigned")["algo"])}
+                "set": MADDPGConfig.from_dict({**load_config("marl-rvo")["algo"], "network": "set", "hidden": 32})}
     return {f"N{n}": {name: measure_update_speed(n, 3, seconds=seconds, config=config)["updates_per_s"]
                       for name, config in variants.items()} for n in (3, 5)}
 

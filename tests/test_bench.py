@@ -34,7 +34,7 @@ def test_maddpg_sections_measure_both_team_sizes(tmp_path) -> None:
     main(["--seconds", "0.05", "--only", "maddpg_updates_per_s_B1024,maddpg_training_env_steps_per_s", "--json", str(path)])
     results = json.loads(path.read_text())
     assert set(results["maddpg_updates_per_s_B1024"]) == {"N3", "N5"}
-    assert set(results["maddpg_updates_per_s_B1024"]["N5"]) == {"paper", "shipped", "assigned"}
+    assert set(results["maddpg_updates_per_s_B1024"]["N5"]) == {"paper", "shipped", "set"}
     assert set(results["maddpg_training_env_steps_per_s"]) == {"N3_K3", "N5_K3"}
     assert all(v > 0 for v in results["maddpg_training_env_steps_per_s"].values())
 

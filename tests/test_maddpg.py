@@ -339,6 +339,7 @@ def test_team_critic_actor_step_uses_every_robots_action_gradient() -> None:
 
 
 # --- recipes through the training CLI ------------------------------------------------------------------
+SET_NETWORK = ["--set", "network=set"]  # the size-agnostic networks (the YAML default is the MLP)
 TINY_CLI = ["--num-envs", "8", "--eval-every", "160", "--eval-episodes", "2", "--no-progress", "--timesteps", "320",
             "--set", "test_episodes=2", "--set", "world.episode_length=20", "--set", "checkpoint_every=160",
             "--set", "hidden=16", "--set", "batch_size=32", "--set", "learning_starts=64", "--set", "buffer_size=1000"]
@@ -354,7 +355,7 @@ def test_each_maddpg_recipe_trains_through_the_cli(method: str, tmp_path) -> Non
     config = yaml.safe_load((tmp_path / method / "config.yaml").read_text())
     algo = MADDPGConfig.from_dict(config["algo"])
     assert algo.assignment_free == (not method.endswith("assigned"))
-    assert algo.network == ("mlp" if method.endswith("assigned") else "set")
+    assert algo.network == "mlp"
     assert (method in ("marl", "marl-assigned")) == (config["train_safety"] == "none")
 
 
@@ -364,10 +365,10 @@ def test_warm_start_loads_a_smaller_teams_checkpoint_and_records_the_chain(tmp_p
     from toolkit import train
     from toolkit.checkpoint import load_checkpoint
 
-    assert train.main(["marl-rvo", "--robots", "3", "--out", str(tmp_path / "n3"), *TINY_CLI]) == 0
+    assert train.main(["marl-rvo", "--robots", "3", "--out", str(tmp_path / "n3"), *TINY_CLI, *SET_NETWORK]) == 0
     parent = load_checkpoint(tmp_path / "n3" / "latest")
     assert train.main(["marl-rvo", "--robots", "4", "--obstacles", "2", "--init-from", str(tmp_path / "n3" / "latest"),
-                       "--out", str(tmp_path / "n4"), *TINY_CLI, "--set", "batch_size=100000"]) == 0
+                       "--out", str(tmp_path / "n4"), *TINY_CLI, *SET_NETWORK, "--set", "batch_size=100000"]) == 0
     # (a batch larger than the buffer: no update ran, so the networks must still be exactly the parent's)
     child = load_checkpoint(tmp_path / "n4" / "latest")
     assert child.meta["parent"]["key"] == "N3_K3_holonomic" and child.meta["parent"]["steps"] == parent.meta["steps"]
@@ -410,7 +411,7 @@ def test_an_explicit_set_network_checkpoint_runs_at_other_team_sizes(tmp_path) -
     from toolkit import train
     from toolkit.checkpoint import CheckpointError
 
-    assert train.main(["marl-rvo", "--robots", "3", "--out", str(tmp_path / "n3"), *TINY_CLI]) == 0
+    assert train.main(["marl-rvo", "--robots", "3", "--out", str(tmp_path / "n3"), *TINY_CLI, *SET_NETWORK]) == 0
     for robots, obstacles in ((3, 3), (5, 2), (2, 4)):
         result = evaluate(make_policy("marl-rvo", checkpoint=tmp_path / "n3" / "latest"),
                           WorldConfig(robots=robots, obstacles=obstacles), episodes=2)

@@ -170,9 +170,9 @@ def test_checkpoint_round_trip_and_clear_errors(tmp_path: Path) -> None:
         load_checkpoint(copy, world_config=WorldConfig(robots=4))
     world = World(WorldConfig(robots=4, obstacles=3), num_envs=1)
     world.reset(seed=0)
-    policy = make_policy("marl-rvo", checkpoint=copy)  # set networks: the same checkpoint runs with N = 4
-    policy.reset(world, np.zeros(1, dtype=np.int64))
-    assert policy.act(world).shape == (1, 4, 3)
+    policy = make_policy("marl-rvo", checkpoint=copy)  # MLP networks (the default): sized for N = 3 only
+    with pytest.raises(CheckpointError, match=r"is for robots, obstacles, dynamics = \(3, 3, 'holonomic'\)"):
+        policy.reset(world, np.zeros(1, dtype=np.int64))
     with pytest.raises(CheckpointError, match="method 'marl-rvo', not 'cppo'"):
         make_policy("cppo", checkpoint=copy)
 

@@ -5,8 +5,6 @@
 base: marl-rvo
 method: marl-rvo-assigned
 algo:
-  network: mlp              # per-robot critics (per-robot rewards need them); one shared actor/critic + one-hot
-  hidden: 64
-  share_parameters: true
+  network: mlp              # per-robot critics (per-robot rewards need them): the MLPs, never the set networks
   reward_signal: assignment # min-sum assignment of robots to goals (toolkit/rewards.py)
   dense_per_robot: true     # critic n's dense term is robot n's own share

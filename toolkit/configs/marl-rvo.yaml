@@ -26,9 +26,10 @@ algo:                       # MADDPGConfig (toolkit/maddpg.py)
   gamma: 0.95               # paper
   buffer_size: 1000000      # paper 1e5; 1e6 learned clearly better
   batch_size: 256           # paper 1024; 256 gives ~3x more updates per second
-  network: set              # size-agnostic shared actor + permutation-invariant team critic (toolkit/networks.py)
-  hidden: 32                # per token and layer; 64 costs about 2x per update (measured), not compared for learning
-  heads: 4
+  network: mlp              # the paper's 2-layer MLPs (the shipped N=3 checkpoint); "set": the size-agnostic shared
+  hidden: 64                # actor + invariant team critic of toolkit/networks.py (runs at any N, K; --init-from
+  share_parameters: true    # curricula; used there with hidden 32), which learned slower here (docs/TUNING.md)
+  heads: 4                  # attention heads of the "set" actor
   actor_lr: 1.0e-3
   critic_lr: 1.0e-3
   tau: 0.01
