@@ -50,7 +50,7 @@ LEARNED_PINNED = {
     ("cppo", 3, 3, "holonomic"): (0, 95, 4529),
     ("cppo", 3, 3, "unicycle"): (0, 0, 30000),
     ("cppo", 3, 4, "holonomic"): (0, 0, 30000),
-    ("marl", 3, 3, "holonomic"): (152, 13, 17315),
+    ("marl", 3, 3, "holonomic"): (145, 16, 16460),
     ("marl-assigned", 3, 2, "holonomic"): (178, 0, 30000),
     ("marl-assigned", 3, 3, "holonomic"): (213, 2, 28001),
     ("marl-assigned", 3, 4, "holonomic"): (256, 0, 30000),

@@ -1,7 +1,7 @@
 algorithm: maddpg
 train_safety: none
 eval_safety: none
-timesteps: 20000000
+timesteps: 60000000
 eval_every: 250000
 eval_episodes: 200
 eval_seed: 20000
