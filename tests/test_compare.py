@@ -103,14 +103,20 @@ def check_intervals(record: dict) -> None:
         assert interval["low"] is None and interval["high"] is None
 
 
+def install_head_on(folder: Path, monkeypatch: pytest.MonkeyPatch, scenarios: dict) -> Path:
+    """``goalindex.py`` (robot i drives at goal i) importable from ``folder``, made the working directory, and
+    ``scenarios`` in ``folder/head_on.json`` (returned)."""
+    (folder / "goalindex.py").write_text(GOAL_INDEX)
+    (folder / "head_on.json").write_text(json.dumps(scenarios))
+    monkeypatch.chdir(folder)
+    monkeypatch.syspath_prepend(str(folder))
+    return folder / "head_on.json"
+
+
 @pytest.fixture
 def head_on(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
-    """``goalindex.py`` (robot i drives at goal i) in the working directory and two head-on scenarios."""
-    (tmp_path / "goalindex.py").write_text(GOAL_INDEX)
-    (tmp_path / "head_on.json").write_text(json.dumps(HEAD_ON))
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.syspath_prepend(str(tmp_path))
-    return tmp_path / "head_on.json"
+    """The head-on planner and two head-on scenarios."""
+    return install_head_on(tmp_path, monkeypatch, HEAD_ON)
 
 
 def shipped_checkpoint() -> tuple[str, Path]:

@@ -5,6 +5,7 @@ sigmoid-projected transition, the evaluation loop, the learned-policy registry, 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 
 import numpy as np
 import pytest
@@ -231,7 +232,7 @@ def test_per_robot_dense_term_reaches_each_robots_critic() -> None:
     share = rewards.assignment_terms(per_robot.world)  # (B, N): each robot's term of the best assignment
     assert share.shape == (4, 3)
     cost = per_robot.world.goal_distances() + per_robot.world.heading_distances()
-    best = min(sum(cost[0, i, p[i]] for i in range(3)) for p in __import__("itertools").permutations(range(3)))
+    best = min(sum(cost[0, i, p[i]] for i in range(3)) for p in itertools.permutations(range(3)))
     assert np.isclose(-share[0].sum(), best)  # really the optimal permutation
     expected = plain.buffer.rewards[:4].double().numpy()[:, None] + 2.0 * share
     assert per_robot.buffer.rewards.shape == (100, 3)
@@ -330,6 +331,9 @@ def test_team_critic_actor_step_uses_every_robots_action_gradient() -> None:
     agent = _set_agent()
     world = World(WorldConfig(robots=4, obstacles=3), num_envs=8, seed=2)
     obs = torch.as_tensor(world.reset())
+    actions = torch.zeros(8, 4, 3, requires_grad=True)
+    agent.critics(obs, actions).sum().backward()  # the one team value reads every robot's action
+    assert all(torch.count_nonzero(actions.grad[:, n]) > 0 for n in range(4))
     batch = Batch(obs=obs, actions=torch.zeros(8, 4, 3), rewards=-torch.ones(8), next_obs=obs, dones=torch.zeros(8))
     before = agent.critic_loss(batch).item()
     for _ in range(40):

@@ -15,19 +15,16 @@ from evaluate import watch
 from evaluate.compare import main as compare_main
 from evaluate.compare import read_scenarios
 from evaluate.figures.trajectories import record_episodes
+from tests.test_compare import install_head_on
 
 HEAD_ON = {"starts": [[-0.5, 0.0], [0.5, 0.0]], "goals": [[0.5, 0.0, 0.0], [-0.5, 0.0, 3.14159]]}
-from tests.test_compare import GOAL_INDEX  # noqa: E402  (the head-on planner of the compare tests)
 CONFIG = WorldConfig(robots=2, obstacles=0)
 
 
 @pytest.fixture
 def head_on(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
-    (tmp_path / "goalindex.py").write_text(GOAL_INDEX)
-    (tmp_path / "head_on.json").write_text(json.dumps(HEAD_ON))
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.syspath_prepend(str(tmp_path))
-    return tmp_path / "head_on.json"
+    """The compare tests' head-on planner and one head-on scenario."""
+    return install_head_on(tmp_path, monkeypatch, HEAD_ON)
 
 
 def _episode(path: Path, safety: str):

@@ -158,7 +158,7 @@ class MADDPGConfig(DictConfig):
     @property
     def per_robot_rewards(self) -> bool:
         """Whether critic ``n`` gets its own reward (``(B, N)`` in the buffer) instead of the team's ``(B,)``."""
-        return self.dense_per_robot and self.dense_weight > 0
+        return self.training_signal.per_robot_rewards
 
     @property
     def training_signal(self) -> TrainingSignal:

@@ -77,7 +77,7 @@ def _parent_lines(config: dict[str, Any], results: dict[str, Any]) -> list[str]:
     parent = config.get("parent")
     if not parent:
         return []
-    chain = results.get("chain_wall_time_s", results["wall_time_s"] + float(parent.get("chain_wall_time_s") or 0.0))
+    chain = float(results["chain_wall_time_s"])  # toolkit.train writes it next to the parent
     return [f"- Warm start (curriculum) from `{parent.get('checkpoint')}` ({parent.get('method')}, "
             f"{parent.get('key')}, {parent.get('steps') or 0:,} transitions, its chain "
             f"{float(parent.get('chain_wall_time_s') or 0.0) / 60:.1f} min of training). Wall time of the whole "

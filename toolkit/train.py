@@ -379,10 +379,9 @@ class Run:
             raise CheckpointError(f"--init-from {path}: a {meta.get('algorithm')!r} checkpoint cannot start a "
                                   f"{self.config['algorithm']!r} run")
         self.trainer.load(checkpoint.model, None)
-        world = meta.get("world", {})
         self.config["parent"] = {
             "checkpoint": str(checkpoint.path), "method": meta.get("method"),
-            "key": f"N{world.get('robots')}_K{world.get('obstacles')}_{world.get('dynamics')}",
+            "key": ConfigKey.of(meta.get("world", {})).name,
             "steps": meta.get("steps"), "wall_time_s": meta.get("wall_time_s"),
             "chain_wall_time_s": float(meta.get("chain_wall_time_s", meta.get("wall_time_s", 0.0)) or 0.0),
             "files": meta.get("files")}
