@@ -98,6 +98,9 @@ def test_paper_sweep_is_every_configuration_of_the_papers_figures_with_three_see
     assert set(configurations) == curves | time_to_goal | robots
     assert all(sorted(seeds) == [0, 1, 2] for seeds in configurations.values())
     assert len(paper.trials) == len({t.name for t in paper.trials}) == 57
+    seeds = [trial.seed for trial in paper.trials]  # seed-major: a sweep cut short has one run of everything first
+    assert seeds == sorted(seeds) and paper.trials[0].name == "marl-rvo_N3_K2_holonomic_s0"
+    assert [t.name[:-1] for t in paper.trials[:19]] == [t.name[:-1] for t in paper.trials[19:38]]
     for trial in paper.trials:
         overrides = dict(trial.settings.overrides)
         assert trial.settings.threads == 1 and trial.settings.time_limit is None
@@ -256,7 +259,7 @@ defaults: {threads: 1, num_envs: 8, eval_episodes: 4, eval_every: 400,
            set: {test_episodes: 4, world.episode_length: 20, checkpoint_every: 400, algo.hidden: 16,
                  algo.batch_size: 32, algo.learning_starts: 64, algo.buffer_size: 10000, algo.save_replay: true}}
 grids:
-  - {methods: marl-rvo, robots: 3, obstacles: 3, dynamics: holonomic, seeds: 0, timesteps: 1600}
+  - {methods: marl-rvo, robots: 3, obstacles: 3, dynamics: holonomic, seeds: 0, timesteps: 4000}
   - {methods: marl-rvo, robots: 3, obstacles: 3, dynamics: holonomic, seeds: 1, timesteps: 320, eval_every: 160}
 """
 
@@ -285,17 +288,18 @@ def test_an_interrupted_sweep_saves_every_trial_and_resumes(tmp_path) -> None:
     assert rows[first]["status"] == "interrupted" and rows[second]["status"] == "not started", output
     assert not (out / first / "results.json").exists() and not (out / second).exists()
     saved = load_checkpoint(out / first / "latest", training=True, replay=True)
-    assert 400 <= saved.meta["steps"] < 1600 and saved.replay is not None  # stopped with its replay buffer
+    # stopped mid-way with its replay buffer (4,000 steps leave room for a slow signal: CI once ran 1,200 past it)
+    assert 400 <= saved.meta["steps"] < 4000 and saved.replay is not None
     assert saved.replay["obs"].shape[0] == saved.meta["steps"]
 
-    result = sweep(str(tmp_path / "long.yaml"), "--out", str(out), "--cpus", "2")
+    result = sweep(str(tmp_path / "long.yaml"), "--out", str(out), "--cpus", "2", timeout=300)
     assert result.returncode == 0, result.stdout + result.stderr
     assert_finished(out, [first, second])
     commands = (out / first / "command.txt").read_text().splitlines()
     assert commands[1] == "# resumed" and commands[2].endswith("--resume") and len(commands) == 3
     assert f"resumed {out / first} at step {saved.meta['steps']}" in (out / first / "train.log").read_text()
     steps = [int(s) for s in load_runs([str(out / first)])[0].steps]
-    assert steps == [400, 800, 1200, 1600]  # every validation once, before and after the resume
+    assert steps == list(range(400, 4001, 400))  # every validation once, before and after the resume
 
 
 @needs_ray

@@ -140,7 +140,8 @@ class Trial:
 
 @dataclass(frozen=True)
 class Sweep:
-    """A validated sweep file: its trials in grid order."""
+    """A validated sweep file: its trials seed-major (every configuration's seed 0 first, then seed 1, ...;
+    grid order within a seed), so a sweep cut short holds one run of each configuration before repeats."""
 
     name: str
     path: Path
@@ -225,7 +226,8 @@ def load_sweep(text: str | Path) -> Sweep:
             if trial.name in trials and trials[trial.name] != trial:
                 raise SweepError(f"{where}: trial {trial.name} is also in an earlier grid with other settings")
             trials.setdefault(trial.name, trial)
-    return Sweep(name=name, path=path, out=Path(out), trials=tuple(trials.values()), keep_replay=keep_replay)
+    ordered = sorted(trials.values(), key=lambda trial: trial.seed)  # stable: grid order within a seed
+    return Sweep(name=name, path=path, out=Path(out), trials=tuple(ordered), keep_replay=keep_replay)
 
 
 def _settings(data: Any, where: str) -> Mapping[str, Any]:
