@@ -389,3 +389,34 @@ def test_cppo_honours_timesteps_and_its_progress_bar_keeps_its_total(tmp_path: P
     assert train.main(["cppo", "--timesteps", "160", "--out", str(tmp_path / "run"), *argv]) == 0  # rollout: 128
     assert load_checkpoint(tmp_path / "run" / "latest").meta["steps"] == 160
     assert bars[0] == (160, 160)
+
+
+def test_a_second_ctrl_c_during_a_save_waits_for_the_checkpoint(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Ctrl-C while the files are written (a replay buffer takes seconds) must not leave model.pt of one save
+    beside meta.json of another: the signal is held until meta.json is written, then raised once."""
+    import os
+    import signal
+
+    import toolkit.checkpoint as checkpoint_module
+
+    out = tmp_path / "run"
+    run("marl", out, 96)
+    before = load_checkpoint(out / "latest")
+    original = checkpoint_module.atomic_write_bytes
+    written: list[str] = []
+
+    def write_then_signal(path: Path, data: bytes) -> None:
+        original(path, data)
+        written.append(Path(path).name)
+        os.kill(os.getpid(), signal.SIGINT if len(written) == 1 else signal.SIGTERM)  # mid-save, twice
+
+    monkeypatch.setattr(checkpoint_module, "atomic_write_bytes", write_then_signal)
+    model = {k: v + 1.0 for k, v in before.model.items()}
+    with pytest.raises(KeyboardInterrupt, match="during a checkpoint save"):
+        meta = {k: v for k, v in before.meta.items() if k not in ("format", "versions", "files", "meta_sha256")}
+        checkpoint_module.save_checkpoint(out / "latest", model, {**meta, "steps": 97})
+    assert len(written) >= 1
+    after = load_checkpoint(out / "latest")  # complete and consistent: the new model with the new meta
+    assert after.meta["steps"] == 97
+    assert all(torch.equal(after.model[k], model[k]) for k in model)
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handlers restored

@@ -18,7 +18,8 @@ A checkpoint is a directory:
 Writes are atomic per file (a temporary file in the same directory, ``fsync``, then ``os.replace``) and
 ``meta.json`` is written last: a reader never sees a half-written file, and a crash between two files
 leaves hashes that do not match, which ``load_checkpoint`` reports as a corrupt checkpoint instead of
-loading mixed states.
+loading mixed states. Ctrl-C or SIGTERM during a save (writing a 1 GB replay buffer takes seconds) is
+held until the save is done, so an impatient second Ctrl-C cannot leave such a mixed checkpoint.
 """
 
 from __future__ import annotations
@@ -28,11 +29,14 @@ import io
 import json
 import os
 import platform
+import signal
 import tempfile
+import threading
 import warnings
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Iterator, Mapping
 
 import torch
 
@@ -175,13 +179,35 @@ def save_checkpoint(directory: str | Path, model: Mapping[str, torch.Tensor], me
     full_meta = {"format": FORMAT_VERSION, **dict(meta), "versions": versions(),
                  "files": {name: _sha256(data) for name, data in files.items()}}
     meta_text = _with_digest(json.loads(json.dumps(json_safe(full_meta), default=_json_default, allow_nan=False)))
-    for name, data in files.items():
-        atomic_write_bytes(directory / name, data)
-    for stale in (TRAINING_FILE, REPLAY_FILE):  # an older checkpoint's optional files no longer apply
-        if stale not in files and (directory / stale).exists():
-            (directory / stale).unlink()
-    atomic_write_text(directory / META_FILE, meta_text)
+    with interrupts_held():
+        for name, data in files.items():
+            atomic_write_bytes(directory / name, data)
+        for stale in (TRAINING_FILE, REPLAY_FILE):  # an older checkpoint's optional files no longer apply
+            if stale not in files and (directory / stale).exists():
+                (directory / stale).unlink()
+        atomic_write_text(directory / META_FILE, meta_text)
     return directory
+
+
+@contextmanager
+def interrupts_held() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM until the block is done, then raise ``KeyboardInterrupt`` once if any came.
+
+    Only the main thread can install handlers; elsewhere (a Ray worker thread) the block runs unguarded.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received: list[int] = []
+    numbers = (signal.SIGINT, signal.SIGTERM)
+    previous = {number: signal.signal(number, lambda signum, frame: received.append(signum)) for number in numbers}
+    try:
+        yield
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+    if received:
+        raise KeyboardInterrupt(f"signal {received[0]} during a checkpoint save (held until it was written)")
 
 
 def json_safe(value: Any) -> Any:

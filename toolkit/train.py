@@ -578,7 +578,10 @@ def main(argv: list[str] | None = None) -> int:
         try:
             run.train(None if args.time_limit is None else args.time_limit * 60.0)
         except KeyboardInterrupt:
-            run.save("latest", run.last_eval)
+            try:
+                run.save("latest", run.last_eval)
+            except KeyboardInterrupt:  # a second Ctrl-C came during the save: held until it was written
+                pass
             run.say(f"interrupted at step {run.trainer.steps}; saved {out / 'latest'}; continue with:\n  "
                     f"python -m toolkit.train {args.method} --out {shlex.quote(str(out))} --resume")
             return INTERRUPTED
