@@ -23,9 +23,11 @@ REQUIRED = ("episodes", "success_rate", "collisions", "collision_episodes", "tim
 TIME_KEYS = ("mean", "median", "p25", "p75")
 MADDPG_BENCH = "bench_maddpg.json"  # python -m evaluate.bench --only maddpg_... (RESULTS/)
 UNKNOWN_CPU = "unknown CPU (recorded before result files named their CPU)"
-# --run: N = 3, 4, 5 with K = 3; N = 3 with K = 2, 4; N = 3, K = 3 unicycle (all methods each).
+# --run: the eight configurations the paper trains (all methods each): N = 3, 4, 5 with K = 3; N = 3 with
+# K = 2, 4; N = 3 unicycle with K = 2, 3, 4.
 RUN_CONFIGS = (ConfigKey(3, 3, "holonomic"), ConfigKey(4, 3, "holonomic"), ConfigKey(5, 3, "holonomic"),
-               ConfigKey(3, 2, "holonomic"), ConfigKey(3, 4, "holonomic"), ConfigKey(3, 3, "unicycle"))
+               ConfigKey(3, 2, "holonomic"), ConfigKey(3, 4, "holonomic"), ConfigKey(3, 2, "unicycle"),
+               ConfigKey(3, 3, "unicycle"), ConfigKey(3, 4, "unicycle"))
 
 
 class ResultsError(ValueError):
