@@ -12,7 +12,8 @@
 # trial (the rates in results/training were measured that way). MADDPG trials save their replay buffer
 # (1e6 transitions: 1.0 GB at N=3, 1.65 GB at N=4, 2.4 GB at N=5) so an interrupted trial resumes with it;
 # writing it costs ~8 s (N=3) to ~19 s (N=5), hence a checkpoint every 2M transitions instead of 0.25M
-# (Ctrl-C always saves). Finished trials drop the buffer (keep_replay: false).
+# (Ctrl-C always saves). Finished trials drop the buffer (keep_replay: false). Trials run seed-major: seed 0
+# of all 19 configurations first, so a sweep cut short holds one run of each before any repeat.
 name: paper
 out: runs/sweeps/paper
 keep_replay: false
