@@ -46,7 +46,7 @@ PINNED = {
 LEARNED_EPISODES = 100
 # (method, robots, obstacles, dynamics) -> (collisions, successes, total steps), evaluation seed 10000
 LEARNED_PINNED = {
-    ("cppo", 3, 2, "holonomic"): (0, 0, 30000),
+    ("cppo", 3, 2, "holonomic"): (0, 92, 5575),
     ("cppo", 3, 3, "holonomic"): (0, 95, 4529),
     ("cppo", 3, 3, "unicycle"): (0, 0, 30000),
     ("cppo", 3, 4, "holonomic"): (0, 0, 30000),
