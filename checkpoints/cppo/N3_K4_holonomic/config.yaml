@@ -2,7 +2,7 @@ method: cppo
 algorithm: ppo
 train_safety: sigmoid
 eval_safety: min
-timesteps: 500000
+timesteps: 3000000
 eval_every: 200000
 eval_episodes: 200
 eval_seed: 20000
@@ -14,6 +14,10 @@ world:
   robots: 3
   obstacles: 4
   dynamics: holonomic
+  velocity_obstacle:
+    sigmoid_sharpness: 1000.0
+  reward:
+    sparse: true
 algo:
   learning_rate: 0.0003
   n_steps: 256
@@ -35,4 +39,8 @@ algo:
   ortho_init: true
   num_envs: 32
   torch_threads: 1
+  reward_signal: nearest
+  shaping_weight: 1.0
+  dense_weight: 1.0
+  shaping_precision: 1.0
   seed: 0
