@@ -32,7 +32,7 @@ from evaluate.figures.runs import COMMITTED_RUNS, Structure, TrainingRun, group_
 METRICS: dict[str, tuple[str, str]] = {"success_rate": ("success", "validation success rate"),
                                        "mean_return": ("return", "validation mean return")}
 CSV_COLUMNS: tuple[str, ...] = ("robots", "obstacles", "dynamics", "method", "metric", "step", "mean", "std", "runs")
-CURVE_STEPS = 1_000_000  # docs/RESULTS.md: the extra seeds and obstacle counts ran this many transitions (C-PPO 0.5M)
+CURVE_STEPS = 10_000_000  # docs/RESULTS.md: past the paper sweep's MADDPG budget (8M; C-PPO 3M), so its trials show whole
 
 
 def document_argv(results_dir: Path) -> list[str]:
