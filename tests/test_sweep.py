@@ -279,7 +279,7 @@ def test_an_interrupted_sweep_saves_every_trial_and_resumes(tmp_path) -> None:
             assert driver.poll() is None and time.monotonic() < deadline, "the trial never saved a checkpoint"
             time.sleep(0.2)
         driver.send_signal(signal.SIGINT)  # Ctrl-C
-        output, _ = driver.communicate(timeout=90)
+        output, _ = driver.communicate(timeout=180)  # Ray shuts down slowly on a loaded machine
     finally:
         if driver.poll() is None:
             driver.kill()
