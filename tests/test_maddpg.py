@@ -327,8 +327,15 @@ def test_one_set_network_runs_at_any_team_size_and_warm_starts_a_larger_team() -
         assert torch.equal(large.model_state()[name], tensor)
 
 
-def test_team_critic_actor_step_uses_every_robots_action_gradient() -> None:
-    agent = _set_agent()
+@pytest.mark.parametrize("network", ["set", "mlp"])
+def test_team_critic_actor_step_uses_every_robots_action_gradient(network: str) -> None:
+    """One team critic (the set pair, or the MLPs with ``critic: team``) reads every robot's action, and the
+    actor step moves every robot's action along that critic's gradient."""
+    if network == "set":
+        agent = _set_agent()
+    else:
+        torch.manual_seed(0)
+        agent = MADDPG(4, 7 + 4 * 4 + 5 * 3 + 4 * 3, 3, MADDPGConfig(hidden=16, share_parameters=True, critic="team"))
     world = World(WorldConfig(robots=4, obstacles=3), num_envs=8, seed=2)
     obs = torch.as_tensor(world.reset())
     actions = torch.zeros(8, 4, 3, requires_grad=True)
@@ -340,6 +347,18 @@ def test_team_critic_actor_step_uses_every_robots_action_gradient() -> None:
         metrics = agent.update(batch)
     assert agent.bellman_targets(batch).shape == (8, 1)
     assert np.isfinite(metrics["loss/actor"]) and agent.critic_loss(batch).item() < before
+    policy_actions = agent.actors(agent.inputs(obs))[0].detach().requires_grad_(True)
+    agent.critics(agent.inputs(obs), policy_actions).sum().backward()
+    step = 1e-2 * policy_actions.grad / policy_actions.grad.norm()
+    with torch.no_grad():  # the actor loss is -Q: a small step along dQ/da raises the team value
+        assert (agent.critics(agent.inputs(obs), policy_actions + step) > agent.critics(agent.inputs(obs), policy_actions)).float().mean() > 0.9
+
+
+def test_team_critic_refuses_per_robot_rewards_and_unknown_critics() -> None:
+    with pytest.raises(ValueError, match="critic: 'team'"):
+        MADDPGConfig(critic="team", reward_signal="assignment", dense_weight=1.0, dense_per_robot=True)
+    with pytest.raises(ValueError, match="critic: unknown 'joint'"):
+        MADDPGConfig(critic="joint")
 
 
 # --- recipes through the training CLI ------------------------------------------------------------------

@@ -22,7 +22,9 @@ Networks (``network``):
 - ``"mlp"``: the paper's 2-layer MLPs, one actor and one centralized critic per robot ``Q_n(o_1..o_N,
   a_1..a_N)`` (or one shared pair with a robot one-hot, ``share_parameters``); critic ``n`` sees robot
   ``n``'s action from its actor and the others' from the buffer (Lowe et al.). Needed for per-robot
-  rewards (``dense_per_robot``, the ``marl-rvo-assigned`` ablation) and by the older checkpoints.
+  rewards (``dense_per_robot``, the ``marl-rvo-assigned`` ablation) and by the older checkpoints. With
+  ``critic: team`` the MLP actors train against one team critic ``Q(o, a)`` instead (as the ``"set"``
+  pair does): one critic pass instead of ``N``, and the actor step reads every robot's current action.
 
 Training signal: the world's team reward (the paper's ``r_D``, ``r_r``, ``r_C``, plus the sparse success
 bonus and collision penalty when enabled) and the terms of ``toolkit/rewards.py`` (``reward_signal``:
@@ -66,6 +68,7 @@ from toolkit.networks import Entities, SetActor, SetCritic, mlp
 from toolkit.rewards import SIGNALS, TrainingSignal
 
 NETWORKS: tuple[str, ...] = ("set", "mlp")
+CRITICS: tuple[str, ...] = ("per-robot", "team")
 # Options removed after their experiments (docs/TUNING.md) and the value every run used: an old meta.json
 # naming one of them at this value loads; any other value is an error (the run cannot be reproduced).
 RETIRED_OPTIONS: dict[str, Any] = {"target_noise": 0.0, "target_noise_clip": 0.5, "policy_delay": 1,
@@ -105,6 +108,7 @@ class MADDPGConfig(DictConfig):
     updates_per_step: int = 1  # gradient rounds each time
     num_envs: int = 64  # B, environments stepped together by one World
     share_parameters: bool = False  # "mlp": one actor and one critic for all robots (+ robot one-hot)
+    critic: str = "per-robot"  # "mlp": "per-robot" Q_n (*paper*, Lowe et al.) or one "team" Q(o, a); "set": team
     save_replay: bool = False  # write the replay buffer into checkpoints (large) for exact resumes
     torch_threads: int = 1
     seed: int = 0
@@ -148,12 +152,23 @@ class MADDPGConfig(DictConfig):
         if self.dense_per_robot and self.reward_signal != "assignment":
             raise ValueError("dense_per_robot: needs reward_signal 'assignment' (the assignment-free signal is one "
                              "team reward, the same for every robot)")
+        if self.critic not in CRITICS:
+            raise ValueError(f"critic: unknown {self.critic!r}; valid: {list(CRITICS)}")
         if self.network == "set" and self.per_robot_rewards:
             raise ValueError("network: 'set' has one team critic; per-robot rewards (dense_per_robot) need 'mlp'")
+        if self.critic == "team" and self.per_robot_rewards:
+            raise ValueError("critic: 'team' is one value of the team reward; per-robot rewards (dense_per_robot) "
+                             "need 'per-robot'")
         if self.network == "set" and self.hidden % self.heads:
             raise ValueError(f"hidden: must be a multiple of heads ({self.heads}) for the 'set' network, got {self.hidden}")
         if not 0.0 <= self.exploration_fraction <= 1.0:
             raise ValueError(f"exploration_fraction: must lie in [0, 1], got {self.exploration_fraction}")
+
+    @property
+    def team_critic(self) -> bool:
+        """One critic ``Q(o, a)`` of the team reward, whose actor step takes every robot's action from its
+        current actor (the ``"set"`` critic, or the ``"mlp"`` one with ``critic: team``)."""
+        return self.network == "set" or self.critic == "team"
 
     @property
     def per_robot_rewards(self) -> bool:
@@ -231,6 +246,22 @@ class Critics(nn.Module):
         return torch.cat([net(torch.cat([joint_obs, joint_actions[n]], dim=-1)) for n, net in enumerate(self.nets)], dim=1)
 
 
+class TeamCritic(nn.Module):
+    """One centralized MLP critic of the team reward: ``forward(obs (b, N, obs_dim), actions (b, N, A)) -> q (b,)``.
+
+    The reward is the same for every robot, so every robot's ``Q_n`` would be this one function; one pass
+    replaces ``N`` (and the actor step reads every robot's current action, as with the ``"set"`` critic).
+    """
+
+    def __init__(self, robots: int, obs_dim: int, action_dim: int, hidden: int) -> None:
+        super().__init__()
+        self.net = mlp(robots * (obs_dim + action_dim), hidden, 1)
+
+    def forward(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        b = obs.shape[0]
+        return self.net(torch.cat([obs.reshape(b, -1), actions.reshape(b, -1)], dim=-1))[:, 0]
+
+
 def build_actor(robots: int, obs_dim: int, action_dim: int, config: MADDPGConfig) -> nn.Module:
     """The configured actor: ``forward(obs (b, N, obs_dim)) -> (actions, pre_tanh)``, both ``(b, N, A)``."""
     if config.network == "set":
@@ -241,6 +272,8 @@ def build_actor(robots: int, obs_dim: int, action_dim: int, config: MADDPGConfig
 def build_critic(robots: int, obs_dim: int, action_dim: int, config: MADDPGConfig) -> nn.Module:
     if config.network == "set":
         return SetCritic(action_dim, config.hidden)
+    if config.critic == "team":
+        return TeamCritic(robots, obs_dim, action_dim, config.hidden)
     return Critics(robots, obs_dim, action_dim, config.hidden, config.share_parameters)
 
 
@@ -319,7 +352,8 @@ class MADDPG(nn.Module):
     def __init__(self, robots: int, obs_dim: int, action_dim: int, config: MADDPGConfig) -> None:
         super().__init__()
         self.config, self.robots, self.obs_dim, self.action_dim = config, robots, obs_dim, action_dim
-        self.team_critic = config.network == "set"
+        self.team_critic = config.team_critic
+        self.entity_inputs = config.network == "set"
         self.actors = build_actor(robots, obs_dim, action_dim, config)
         self.critics = build_critic(robots, obs_dim, action_dim, config)
         self.target_actors = build_actor(robots, obs_dim, action_dim, config)
@@ -342,7 +376,7 @@ class MADDPG(nn.Module):
     def inputs(self, obs: torch.Tensor) -> Any:
         """What the networks read: the observation itself, or (``"set"``) its entities, split once and shared
         by every network that reads the same observations in an update."""
-        return Entities(obs) if self.team_critic else obs
+        return Entities(obs) if self.entity_inputs else obs
 
     def bellman_targets(self, batch: Batch, next_inputs: Any = None) -> torch.Tensor:
         """``y = r + gamma (1 - done) Q'(o', mu'(o'))``, ``(b, 1)`` (team critic) or ``(b, N)``."""
