@@ -29,7 +29,7 @@ def requirements() -> list[tuple[str, Requirement]]:
 
 def test_setup_cfg_lists_the_direct_dependencies() -> None:
     names = {r.name.lower() for _, r in requirements()}
-    assert {"numpy", "torch", "stable-baselines3", "pytest", "mpe2", "vmas", "pyrvo"} <= names
+    assert {"numpy", "torch", "stable-baselines3", "pytest", "packaging", "mpe2", "vmas", "pyrvo", "ray"} <= names
 
 
 @pytest.mark.parametrize("section,requirement", requirements(), ids=lambda x: str(x))
@@ -44,6 +44,8 @@ def test_every_dependency_has_bounds_around_the_installed_version(section: str, 
     assert requirement.specifier.contains(installed, prereleases=True), f"{requirement}: installed {installed}"
     assert Version(upper[0].version) == Version(f"{installed.major + 1}"), \
         f"{requirement}: the upper bound should be the next major version after the installed {installed}"
+    assert Version(lower[0].version).release[:2] == installed.release[:2], \
+        f"{requirement}: the lower bound should be the release the suite runs with ({installed.major}.{installed.minor})"
 
 
 def test_torch_range_admits_the_cpu_build_and_excludes_3() -> None:
