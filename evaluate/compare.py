@@ -2,13 +2,14 @@
 
 Episode ``i`` is fixed by ``(seed, i)`` alone (scenario and actuator noise, see
 ``toolkit/evaluation.py``), so results are identical whatever ``--workers`` is, and the episodes are
-disjoint from every training stream. Learned methods load the shipped checkpoints
-(``checkpoints/<method>/N<robots>_K<obstacles>_<dynamics>/``), or the one given with ``--checkpoint`` /
-``--run``; a method that does not apply to the configuration (CAPT with obstacles) or has no checkpoint for
-it is reported as skipped with the reason. Methods are registered names, entry points of installed packages
-(group ``unlabeled_nav.methods``) or user classes given as ``module:Class`` (``toolkit/user_methods.py``).
-``--scenario FILE`` runs hand-written scenarios (one episode each) instead of sampled ones; ``--safety MODE``
-runs every method under one world safety mode instead of its own.
+disjoint from every training stream. Every episode's scenario is sampled once, in the parent, before any
+worker starts: a crowded request fails in one line naming its first episode that cannot be placed. Learned
+methods load the shipped checkpoints (``checkpoints/<method>/N<robots>_K<obstacles>_<dynamics>/``), or the one
+given with ``--checkpoint`` / ``--run``; a method that does not apply to the configuration (CAPT with
+obstacles) or has no checkpoint for it is reported as skipped with the reason. Methods are registered names,
+entry points of installed packages (group ``unlabeled_nav.methods``) or user classes given as ``module:Class``
+(``toolkit/user_methods.py``). ``--scenario FILE`` runs hand-written scenarios (one episode each) instead of
+sampled ones; ``--safety MODE`` runs every method under one world safety mode instead of its own.
 
 JSON shape (stable; keys are only ever added)::
 
@@ -59,7 +60,7 @@ from envs.dynamics import DYNAMICS
 from envs.scenario import Scenario, sample_scenarios
 from evaluate.stats import BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED, CONFIDENCE, bootstrap_mean_interval, wilson_interval
 from toolkit.checkpoint import CheckpointError, machine_info, read_meta, resolve_checkpoint
-from toolkit.evaluation import EVAL_SEED, EvaluationResult, evaluate, merge_results
+from toolkit.evaluation import EVAL_SEED, EvaluationResult, evaluate, evaluation_scenarios, merge_results
 from toolkit.methods import default_compare_methods
 from toolkit.user_methods import MethodError, accepts_checkpoint, available_methods, build_policy, resolve_method
 
@@ -145,6 +146,23 @@ def _run_shard(method: str, config_dict: dict[str, Any], first: int, count: int,
     return evaluate(policy, config, episodes=count, seed=seed, first_episode=first, safety=safety, scenarios=scenarios)
 
 
+def episode_scenarios(config: WorldConfig, episodes: int, seed: int, label: str | None = None) -> Scenario:
+    """The sampled scenario of every episode ``0 .. episodes - 1`` of the evaluation ``seed`` (episode ``i`` from
+    scenario seed ``seed + i``, as ``toolkit.evaluation`` samples it), checked in this process before any worker
+    starts. A crowded request raises ``ValueError`` naming ``label`` (default: the robots and obstacles) and the
+    first episode that cannot be placed."""
+    label = label or f"robots={config.robots}, obstacles={config.obstacles}"
+    sample_scenarios(config, np.random.default_rng(seed), 0)  # draws nothing: a request that cannot fit fails here
+    scenarios = []
+    for i in range(episodes):
+        try:
+            scenarios.append(evaluation_scenarios(config, np.array([seed + i])))
+        except ValueError:
+            raise ValueError(f"{label}: episode {i} (seed {seed + i}) cannot place every robot, goal and obstacle "
+                             "without overlap; use fewer obstacles or robots") from None
+    return Scenario.concatenate(scenarios)
+
+
 def run_method(method: str, config: WorldConfig, episodes: int, seed: int, workers: int, safety: str | None = None,
                checkpoint: str | None = None, scenarios: Scenario | None = None) -> EvaluationResult:
     """All episodes of one method, split over ``workers`` processes (same result for any split)."""
@@ -164,9 +182,14 @@ def compare(methods: list[str], config: WorldConfig, episodes: int, seed: int, w
     """Evaluate ``methods`` on ``config``; returns the JSON-shaped report.
 
     ``safety`` overrides every method's world safety mode; ``checkpoint`` ``{"method", "path"}`` gives one
-    learned method its checkpoint; ``scenarios`` (``episodes`` of them) replace the sampled scenarios.
+    learned method its checkpoint; ``scenarios`` (``episodes`` of them) replace the sampled scenarios. Without
+    them every episode's scenario is sampled here, once, before any worker starts (``episode_scenarios``: a
+    crowded request is a ``ValueError`` naming its first unplaceable episode), and handed to the workers.
     """
     from tqdm import tqdm
+
+    if scenarios is None:
+        scenarios = episode_scenarios(config, episodes, seed)
 
     report: dict[str, Any] = {"config": {"world": config.to_dict(), "episodes": episodes, "seed": seed,
                                          "workers": workers, "methods": methods, "safety": safety,
@@ -481,15 +504,16 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     world = {"robots": DEFAULT_WORLD.robots, "obstacles": DEFAULT_WORLD.obstacles, "dynamics": DEFAULT_WORLD.dynamics}
     world.update(structure)
     world.update({k: getattr(args, k) for k in ("robots", "obstacles", "dynamics") if getattr(args, k) is not None})
+    args.episodes = len(args.scenarios) if args.scenarios is not None else (args.episodes or 500)
     try:
         args.config = WorldConfig(**world)
-        if args.scenarios is None:  # a crowded request fails here, in one line, not inside a worker
-            sample_scenarios(args.config, np.random.default_rng(args.seed), 1)
+        if args.scenarios is None:  # every episode sampled here: a crowded request fails in one line, not in a worker
+            args.scenarios = episode_scenarios(args.config, args.episodes, args.seed,
+                                               f"--robots {args.config.robots} --obstacles {args.config.obstacles}")
         else:
             args.scenarios.validate(args.config)
     except ValueError as error:
         parser.error(str(error))
-    args.episodes = len(args.scenarios) if args.scenarios is not None else (args.episodes or 500)
     return args
 
 

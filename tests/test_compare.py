@@ -4,16 +4,18 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from envs.config import SAFETY_MODES
+from envs.config import SAFETY_MODES, WorldConfig
 from evaluate import compare as compare_module
 from evaluate.compare import build_parser, main
 from evaluate.stats import wilson_interval
+from toolkit.evaluation import EVAL_SEED, evaluation_scenarios
 from toolkit.methods import CHECKPOINT_ROOT, learned_methods
 
 KEYS = {"episodes", "successes", "success_rate", "success_interval", "collisions", "collision_episodes",
@@ -220,6 +222,70 @@ def test_bad_requests_fail_before_any_evaluation(tmp_path: Path, capsys: pytest.
         err = capsys.readouterr().err
         assert message in err and "Traceback" not in err
         assert len([line for line in err.splitlines() if line.startswith("python -m evaluate.compare: error")]) == 1
+
+
+def test_crowded_request_names_its_first_unplaceable_episode(capsys: pytest.CaptureFixture,
+                                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    """At K=15 episodes 0-6 can be placed and episode 7 (seed 10007) cannot: every requested episode is sampled
+    in the parent, so the request fails in one line before any worker (or evaluation) starts."""
+    def no_evaluation(*args, **kwargs):
+        raise AssertionError("the evaluation started")
+
+    monkeypatch.setattr(compare_module, "run_method", no_evaluation)
+    message = "episode 7 (seed 10007) cannot place every robot, goal and obstacle"
+    with pytest.raises(SystemExit):
+        main(["--methods", "rvo", "--obstacles", "15", "--episodes", "10", "--workers", "2", "--no-progress"])
+    err = capsys.readouterr().err
+    assert f"--robots 3 --obstacles 15: {message}" in err and "use fewer obstacles or robots" in err
+    assert "Traceback" not in err
+    assert len([line for line in err.splitlines() if line.startswith("python -m evaluate.compare: error")]) == 1
+    with pytest.raises(ValueError, match=re.escape(f"robots=3, obstacles=15: {message}")):
+        compare_module.compare(["rvo"], WorldConfig(obstacles=15), 10, EVAL_SEED, 2, progress=False)
+    # the episodes before the first unplaceable one are the ones the workers would have sampled
+    sampled = compare_module.episode_scenarios(WorldConfig(obstacles=15), 7, EVAL_SEED)
+    assert np.array_equal(sampled.starts, evaluation_scenarios(WorldConfig(obstacles=15),
+                                                               EVAL_SEED + np.arange(7)).starts)
+
+
+SLOW_FIRST_STEP = '''
+import time
+import numpy as np
+from envs.policy import Policy
+
+
+class SlowFirstStep(Policy):
+    """Stands still; the first act of each instance sleeps 1 s (a stand-in for compilation) and notes it in LOG."""
+
+    name = "slow-first-step"
+
+    def __init__(self):
+        super().__init__()
+        self.warm = False
+
+    def act(self, world):
+        if not self.warm:
+            self.warm = True
+            with open(LOG, "a") as log:
+                log.write("slept\\n")
+            time.sleep(1.0)
+        return np.zeros((world.num_envs, world.config.robots, world.action_dim))
+'''
+
+
+def test_warm_up_episode_is_not_timed(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each worker's first act call sleeps 1 s; had it been timed, 2 episodes of 5 steps would report at least
+    100 ms per step. The untimed warm-up episode takes it: the step time stays under 50 ms."""
+    log = tmp_path / "slept.txt"
+    (tmp_path / "slowstart.py").write_text(f"LOG = {str(log)!r}\n" + SLOW_FIRST_STEP)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    config = WorldConfig(episode_length=5)
+    for workers in (1, 2):
+        log.unlink(missing_ok=True)
+        report = compare_module.compare(["slowstart:SlowFirstStep"], config, 2, EVAL_SEED, workers, progress=False)
+        record = report["methods"]["slowstart:SlowFirstStep"]
+        assert record["episodes"] == 2
+        assert log.read_text().count("slept") == workers  # the sleep happened, once per worker
+        assert record["step_ms"] < 50.0, record["step_ms"]
 
 
 def test_redirected_table_and_csv_keep_full_numbers(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
