@@ -130,6 +130,44 @@ def test_verdicts_follow_the_numbers(tree: Path) -> None:
     assert verdicts["marl_faster_than_marl_rvo"].verdict == "not measured"
 
 
+def marl_fastest_on_n3(tree: Path, **extra: dict) -> res.Claim:
+    """The "MARL fastest" claim on N3_K3 alone: MARL 2.0 s, MARL+RVO 2.9 s, RVO 2.7 s, GAP 3.0 s (500 episodes
+    each) and ``extra`` records (keyword ``_`` for ``-``) added or replacing those."""
+    (tree / "results" / "compare" / "N4_K3_holonomic.json").unlink(missing_ok=True)
+    methods = {"marl": record(0.9, ttg=2.0), "marl-rvo": record(0.95, ttg=2.9), "rvo": record(1.0, ttg=2.7),
+               "gap": record(1.0, ttg=3.0), **{key.replace("_", "-"): value for key, value in extra.items()}}
+    write(tree / "results" / "compare" / "N3_K3_holonomic.json", report(3, 3, methods, skipped_rest(methods)))
+    claims = {c.key: c for c in res.claims(res.load_results(tree / "results", tree / "checkpoints"))}
+    return claims["marl_fastest"]
+
+
+def test_a_thin_comparison_does_not_mask_a_conclusive_refutation(tree: Path) -> None:
+    """MARL 2.0 s is slower than RVO 1.8 s on 450 shared episodes: refuted, whatever the C-PPO comparison
+    (10 shared episodes) says; a thin comparison alone leaves the claim inconclusive, never "holds"."""
+    claim = marl_fastest_on_n3(tree, rvo=record(1.0, ttg=1.8), cppo=record(0.02, ttg=1.0))
+    assert claim.verdict == "does not hold"
+    assert "(fewer than 30 successful episodes behind the comparison with C-PPO 10)" in claim.evidence[0]
+    assert claim.evidence[0].endswith("(refuted by the conclusive comparison with RVO) → does not hold")
+    for cppo_time in (1.0, 3.5):  # the thin comparison refutes / supports; every conclusive one supports
+        assert marl_fastest_on_n3(tree, cppo=record(0.02, ttg=cppo_time)).verdict == "inconclusive"
+    assert marl_fastest_on_n3(tree).verdict == "holds"  # every comparison conclusive and supporting
+
+
+def test_reference_and_ablation_rows_are_not_peers_of_the_papers_claims(tree: Path) -> None:
+    """The oracle (1.5 s) and RVO with the paper's duplicate-goal rule (1.2 s, 500 episodes) are faster than
+    MARL (2.0 s), and MARL with the assignment-shaped reward solved 1 episode: none of them is the paper's method,
+    so MARL still beats every paper method (RVO 2.7 s, MARL+RVO 2.9 s, GAP 3.0 s) and the claim holds."""
+    from toolkit.methods import METHODS
+
+    claim = marl_fastest_on_n3(tree, oracle=record(1.0, ttg=1.5), rvo_keep=record(1.0, ttg=1.2),
+                               marl_assigned=record(0.002, ttg=1.0))
+    assert claim.verdict == "holds"
+    assert "Oracle" not in claim.evidence[0] and METHODS["rvo-keep"].label not in claim.evidence[0]
+    assert METHODS["marl-assigned"].label not in claim.evidence[0] and "RVO 2.70 s" in claim.evidence[0]
+    assert {m.name for m in METHODS.values() if m.role != "paper"} == {"oracle", "rvo-keep", "gap-greedy",
+                                                                        "marl-rvo-assigned", "marl-assigned"}
+
+
 def test_missing_and_stale_configurations_are_listed_with_their_command(tree: Path) -> None:
     text = render(tree)
     compare_dir = (tree / "results" / "compare").as_posix()

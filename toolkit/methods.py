@@ -3,10 +3,11 @@
 Every method the toolkit knows is one ``Method`` row of ``METHODS``: its name (the registry name of its
 ``Policy``), the label and colour used by every table and figure, the module whose import registers its
 ``Policy`` (``toolkit.policy`` imports these), and for learned methods the trainer (``algorithm``, a key of
-``toolkit.train.TRAINERS``) and the world safety mode in training and at evaluation. ``evaluate.compare``,
-``evaluate.results``, ``evaluate.figures``, ``toolkit.ship``, ``toolkit.train`` and ``toolkit.policy``
-read this table instead of keeping lists of their own. Adding a method is one row here plus the module
-that registers it (and, if learned, its YAML ``toolkit/configs/<name>.yaml``).
+``toolkit.train.TRAINERS``) and the world safety mode in training and at evaluation, and its ``role``: one of
+the paper's methods, a reference row or an ablation (the paper's claims compare the paper's methods only).
+``evaluate.compare``, ``evaluate.results``, ``evaluate.figures``, ``toolkit.ship``, ``toolkit.train`` and
+``toolkit.policy`` read this table instead of keeping lists of their own. Adding a method is one row here
+plus the module that registers it (and, if learned, its YAML ``toolkit/configs/<name>.yaml``).
 
 ``ConfigKey`` builds and parses the key that names checkpoint folders (``checkpoints/<method>/<key>/``),
 comparison files (``results/compare/<key>.json``) and training run folders (``runs/<method>_<key>_s<seed>``).
@@ -25,6 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 CHECKPOINT_ROOT = ROOT / "checkpoints"
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 COMPARE_CHOICES: tuple[str, ...] = ("default", "shipped", "request")
+ROLE_CHOICES: tuple[str, ...] = ("paper", "reference", "ablation")
 
 
 @dataclass(frozen=True)
@@ -40,6 +42,8 @@ class Method:
     train_safety: str | None = None  # learned methods: world safety while training
     compare: str = "default"  # "default": in evaluate.compare's default list; "shipped": once a checkpoint is shipped;
     # "request": only when named in --methods (reference variants)
+    role: str = "paper"  # "paper": one of the paper's methods, a peer in its claims; "reference": a yardstick
+    # (oracle, variants of a baseline); "ablation": a variant of a paper method (not the paper's recipe)
 
     def __post_init__(self) -> None:
         if self.eval_safety not in SAFETY_MODES:
@@ -50,6 +54,8 @@ class Method:
             raise ValueError(f"{self.name}: train_safety must be one of {SAFETY_MODES}, got {self.train_safety!r}")
         if self.compare not in COMPARE_CHOICES:
             raise ValueError(f"{self.name}: compare must be one of {COMPARE_CHOICES}, got {self.compare!r}")
+        if self.role not in ROLE_CHOICES:
+            raise ValueError(f"{self.name}: role must be one of {ROLE_CHOICES}, got {self.role!r}")
 
     @property
     def learned(self) -> bool:
@@ -72,14 +78,16 @@ _ROWS: tuple[Method, ...] = (
     Method("rvo", "RVO", "tab:green", "planners.rvo", "none"),
     Method("gap", "GAP", "tab:purple", "planners.gap_policy", "none"),
     Method("capt", "CAPT", "tab:brown", "planners.capt", "none"),
-    Method("oracle", "Oracle (optimal assignment, shortest paths)", "black", "planners.oracle", "min"),
-    Method("rvo-keep", "RVO, paper's duplicate-goal rule", "tab:olive", "planners.variants", "none", compare="request"),
+    Method("oracle", "Oracle (optimal assignment, shortest paths)", "black", "planners.oracle", "min",
+           role="reference"),
+    Method("rvo-keep", "RVO, paper's duplicate-goal rule", "tab:olive", "planners.variants", "none", compare="request",
+           role="reference"),
     Method("gap-greedy", "GAP, greedy assignment, full speed", "tab:pink", "planners.variants", "none",
-           compare="request"),
+           compare="request", role="reference"),
     Method("marl-rvo-assigned", "MARL+RVO, assignment-shaped reward (not the paper's)", "tab:cyan", "toolkit.learned",
-           "min", "maddpg", "sigmoid", compare="shipped"),
+           "min", "maddpg", "sigmoid", compare="shipped", role="ablation"),
     Method("marl-assigned", "MARL, assignment-shaped reward (not the paper's)", "tab:gray", "toolkit.learned",
-           "none", "maddpg", "none", compare="shipped"),
+           "none", "maddpg", "none", compare="shipped", role="ablation"),
 )
 METHODS: dict[str, Method] = {m.name: m for m in _ROWS}
 """Every method, in the order of tables and legends."""
@@ -107,6 +115,11 @@ def color(name: str) -> str:
 def learned_methods() -> tuple[str, ...]:
     """Names of the learned methods, in table order."""
     return tuple(m.name for m in _ROWS if m.learned)
+
+
+def paper_methods() -> tuple[str, ...]:
+    """Names of the paper's own methods (``role="paper"``), in table order: the peers of its claims."""
+    return tuple(m.name for m in _ROWS if m.role == "paper")
 
 
 def trainable_methods() -> tuple[str, ...]:

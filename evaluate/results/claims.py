@@ -6,7 +6,9 @@ successes. "Comparable" means at most ``1 + COMPARABLE`` times the peer's time; 
 rate of at least ``TARGET_SUCCESS`` (90 %, the project's target). A time comparison that rests on fewer than
 ``MIN_SUCCESSES`` (30) successful episodes of a method (or episodes both solved) is *inconclusive*; a claim is
 "does not hold" when a conclusive comparison refutes it, "holds" when every comparison is conclusive and
-supports it, and "inconclusive" otherwise.
+supports it, and "inconclusive" otherwise (in each configuration, then over all of them). The claims compare
+the paper's methods: reference rows (the oracle, variants of a baseline) and ablations (``role`` in
+``toolkit/methods.py``), like methods outside that table, are never a claim's peers.
 """
 
 from __future__ import annotations
@@ -16,11 +18,12 @@ from typing import Iterable
 
 from evaluate.results.formatting import name, ordered, pct
 from evaluate.results.loading import ConfigResults, Measurement, Results, ordered_configs
-from toolkit.methods import ConfigKey
+from toolkit.methods import ConfigKey, paper_methods
 
 TARGET_SUCCESS = 0.90
 MIN_SUCCESSES = 30  # fewer successful episodes behind a time comparison: inconclusive
 COMPARABLE = 0.10
+PAPER_METHODS = frozenset(paper_methods())  # the peers of the time claims: no reference or ablation rows
 GROWTH = 1.5  # "almost exponential" training time: every extra robot multiplies it by at least this
 # Paper numbers (seeds/000_861c9ca7959c6fb9.txt, Sec. IV "Experimental Results").
 PAPER_COLLISIONS = {"marl": {3: 84, 4: 192, 5: 354}, "marl-rvo": {3: 0, 4: 0, 5: 0}}  # Table I (table:cap1)
@@ -52,6 +55,15 @@ def _overall(outcomes: list[bool | str]) -> str:
     if "does not hold" in verdicts:
         return "does not hold"
     return "holds" if all(v == "holds" for v in verdicts) else "inconclusive"
+
+
+def _comparisons_verdict(supports: list[bool], conclusive: list[bool]) -> bool | str:
+    """One configuration's outcome from its peer comparisons (does each support the claim, does each rest on
+    at least ``MIN_SUCCESSES`` episodes): a conclusive refutation wins, "holds" needs every comparison conclusive
+    and supporting, anything else is inconclusive."""
+    if any(c and not s for s, c in zip(supports, conclusive)):
+        return False
+    return True if all(conclusive) and all(supports) else "inconclusive"
 
 
 def _basis(a: Measurement, b: Measurement) -> int:
@@ -103,19 +115,22 @@ def claims(results: Results) -> list[Claim]:
             entry = results.configs[key]
             ours = timed(entry, method)
             names = [n for n in ordered(entry.methods) if n != method] if peer_names is None else peer_names
-            peers = [m for n in names if (m := timed(entry, n)) is not None]
+            peers = [m for n in names if n in PAPER_METHODS and (m := timed(entry, n)) is not None]
             if ours is None or not peers:
                 continue
             versus = [_versus(ours, p) for p in peers]
-            ok: bool | str = all(ta <= factor * tb if factor > 1 else ta < tb for ta, tb, _ in versus)
-            thin = [f"{name(p.method)} {_basis(ours, p)}" for p in peers if _basis(ours, p) < MIN_SUCCESSES]
-            if thin:
-                ok = "inconclusive"
+            supports = [ta <= factor * tb if factor > 1 else ta < tb for ta, tb, _ in versus]
+            bases = [_basis(ours, p) for p in peers]
+            thin = [f"{name(p.method)} {n}" for p, n in zip(peers, bases) if n < MIN_SUCCESSES]
+            refuting = [name(p.method) for p, n, s in zip(peers, bases, supports) if n >= MIN_SUCCESSES and not s]
+            ok = _comparisons_verdict(supports, [n >= MIN_SUCCESSES for n in bases])
             outcomes.append(ok)
             evidence.append(f"{key.name}: {_ttg(ours)} vs " + ", ".join(d for _, _, d in versus)
                             + (f" (comparable: at most {factor:.2f} × the peer's time)" if factor > 1 else "")
                             + (f" (fewer than {MIN_SUCCESSES} successful episodes behind the comparison with "
                                + ", ".join(thin) + ")" if thin else "")
+                            + (f" (refuted by the conclusive comparison with {', '.join(refuting)})"
+                               if refuting and thin else "")
                             + f" → {_verdict(ok)}")
         return outcomes, evidence
 
