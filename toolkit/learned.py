@@ -22,6 +22,7 @@ from typing import Any, Callable, ClassVar
 import numpy as np
 import torch
 
+from toolkit.algorithms import algorithm as algorithm_of
 from toolkit.checkpoint import Checkpoint, CheckpointError, load_checkpoint, load_state_dict_checked, prefixed
 from toolkit.methods import CHECKPOINT_ROOT, METHODS, ConfigKey
 from toolkit.policy import Policy, register_policy
@@ -54,9 +55,10 @@ class CallablePolicy(Policy):
 
 
 class LearnedPolicy(Policy):
-    """Base of the checkpoint-backed policies; subclasses set ``name``, ``safety`` and ``_build``."""
+    """Base of the checkpoint-backed policies: one subclass per algorithm (``_build``, its base in
+    ``toolkit.algorithms.ALGORITHMS``), subclassed per method with ``name``, ``safety`` and ``algorithm``."""
 
-    algorithm: ClassVar[str]
+    algorithm: ClassVar[str]  # the method's algorithm (set with its row, by _register_learned_methods)
 
     def __init__(self, checkpoint: str | Path | None = None) -> None:
         super().__init__()
@@ -117,8 +119,6 @@ class MADDPGPolicy(LearnedPolicy):
     """Decentralized MADDPG actors: robot n's action from robot n's observation only. A checkpoint of the
     size-agnostic ``"set"`` networks, given explicitly, runs on worlds of any ``N`` and ``K`` (same dynamics)."""
 
-    algorithm = "maddpg"
-
     @staticmethod
     def size_agnostic(checkpoint: Checkpoint) -> bool:
         return (checkpoint.meta.get("algo") or {}).get("network") == "set"
@@ -145,8 +145,6 @@ class MADDPGPolicy(LearnedPolicy):
 class CPPOPolicy(LearnedPolicy):
     """Centralized PPO: one SB3 ``ActorCriticPolicy`` on the joint observation, mean action."""
 
-    algorithm = "ppo"
-
     def _build(self, checkpoint: Checkpoint) -> Callable[[np.ndarray], np.ndarray]:
         from toolkit.cppo import build_policy
 
@@ -164,19 +162,16 @@ class CPPOPolicy(LearnedPolicy):
         return act
 
 
-POLICY_BASES: dict[str, type[LearnedPolicy]] = {"maddpg": MADDPGPolicy, "ppo": CPPOPolicy}
-"""Algorithm (the table of methods' ``algorithm``) -> the checkpoint-backed ``Policy`` that runs it."""
-
-
 def _register_learned_methods() -> None:
-    """One registered ``Policy`` per learned row of the table of methods that lives here: a new method of an
-    existing algorithm is its YAML and its row, nothing in this file."""
+    """One registered ``Policy`` per learned row of the table of methods that lives here, a subclass of its
+    algorithm's policy base (``toolkit.algorithms.ALGORITHMS``): a new method of an existing algorithm is its
+    YAML and its row, nothing in this file."""
     for method in METHODS.values():
         if method.learned and method.module == __name__:
-            base = POLICY_BASES[method.algorithm]
+            base = algorithm_of(method.algorithm).policy_base()
             register_policy(type(base.__name__.replace("Policy", "") + "_" + method.name.replace("-", "_"), (base,),
-                                 {"name": method.name, "safety": method.eval_safety, "__module__": __name__,
-                                  "__doc__": f"{method.label}: {base.__doc__.splitlines()[0]}"}))
+                                 {"name": method.name, "safety": method.eval_safety, "algorithm": method.algorithm,
+                                  "__module__": __name__, "__doc__": f"{method.label}: {base.__doc__.splitlines()[0]}"}))
 
 
 _register_learned_methods()

@@ -22,9 +22,9 @@ Evaluation (``toolkit/evaluation.py``) runs with the method's inference safety (
   500 episodes of 10000 + i). Training scenarios come from the run seed's own generator, so neither stream
   is trained on.
 
-Learners: ``TRAINERS`` maps the method's ``algorithm`` (its row of the table of methods) to its config
-dataclass and its trainer class, which follows the ``Trainer`` protocol below. Adding a learner is its
-module, its YAML and one line of ``TRAINERS``.
+Learners: ``toolkit.algorithms.ALGORITHMS`` maps the method's ``algorithm`` (its row of the table of
+methods) to its config dataclass, its trainer class (the ``Trainer`` protocol, re-exported here) and its
+checkpoint-backed policy. Adding a learner is its module, its YAML and one line of ``ALGORITHMS``.
 
 Ctrl-C (SIGINT) or SIGTERM: the latest checkpoint is saved and the command exits with status 130.
 ``--resume`` continues from ``DIR/latest`` with the saved configuration (``--set``, ``--timesteps`` and the
@@ -47,21 +47,19 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Any, Callable, Mapping, Protocol
+from typing import Any
 
 import numpy as np
-import torch
 import yaml
 
 from envs.config import WorldConfig
 from envs.dynamics import DYNAMICS
 from envs.scenario import sample_scenarios
+from toolkit.algorithms import ALGORITHMS, Trainer  # Trainer: re-exported
 from toolkit.checkpoint import (CheckpointError, atomic_write_text, json_safe, load_checkpoint, read_meta,
                                 save_checkpoint, versions)
-from toolkit.cppo import CPPOConfig, CPPOTrainer
 from toolkit.dataclass_io import DictConfig
 from toolkit.evaluation import EvaluationResult, evaluate
-from toolkit.maddpg import MADDPGConfig, MADDPGTrainer
 from toolkit.methods import CONFIG_DIR, ConfigKey, method as method_row, trainable_methods
 
 RUN_KEYS: tuple[str, ...] = ("method", "algorithm", "train_safety", "eval_safety", "timesteps", "eval_every",
@@ -72,53 +70,6 @@ CSV_FIELDS: tuple[str, ...] = ("step", "wall_time_s", "split", "checkpoint", "ep
                                "mean_return", "eval_time_s")
 INTERRUPTED = 130
 EPISODE_KEYS: tuple[str, ...] = ("return", "length", "success", "collisions")
-
-
-# --- learners --------------------------------------------------------------------------------------
-class Trainer(Protocol):
-    """What ``Run`` drives: one learner on one batched training world (``trainer_class(config, world)``).
-
-    ``steps`` counts environment transitions (``B`` per batched world step); ``learn`` runs until
-    ``steps >= total_timesteps`` (stopping at the first batched step that reaches it) and calls
-    ``hook(trainer)`` after every batched step. ``finished`` collects the training episodes that ended
-    since ``Run`` last cleared it, each ``{"return", "length", "success", "collisions"}`` (``EPISODE_KEYS``:
-    undiscounted world return, steps, 1.0 when every goal was covered with no collision in the episode,
-    new contacts), the same meanings for every learner. ``obs_dim`` and ``action_dim`` are per robot.
-    """
-
-    config: DictConfig  # the algorithm's config dataclass (``to_dict()``, ``seed``)
-    steps: int
-    obs_dim: int
-    action_dim: int
-    updates: int | None  # gradient update rounds so far (None where the learner does not count them)
-    finished: list[dict[str, float]]
-
-    def scalars(self) -> dict[str, float]:
-        """TensorBoard scalars of the learner at this step (tag -> value): latest losses, schedules."""
-
-    def set_logger(self, folder: str) -> None:
-        """Send the learner's own logs (if it has any beyond ``scalars``) to TensorBoard in ``folder``."""
-
-    def learn(self, total_timesteps: int, hook: Callable[[Any], None] | None = None) -> None: ...
-
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        """Deterministic team actions ``(B, N, action_dim)`` for observations ``(B, N, obs_dim)``."""
-
-    def model_state(self) -> dict[str, torch.Tensor]: ...
-
-    def training_state(self) -> dict[str, Any]: ...
-
-    def replay_state(self) -> dict[str, torch.Tensor] | None: ...
-
-    def load(self, model: Mapping[str, torch.Tensor], training: Mapping[str, Any] | None,
-             replay: Mapping[str, torch.Tensor] | None = None) -> None: ...
-
-
-TRAINERS: dict[str, tuple[type[DictConfig], type[Trainer]]] = {
-    "maddpg": (MADDPGConfig, MADDPGTrainer),
-    "ppo": (CPPOConfig, CPPOTrainer),
-}
-"""Learner registry: algorithm name (the table of methods' ``algorithm``) -> (config dataclass, trainer class)."""
 
 
 # --- configuration ---------------------------------------------------------------------------------
@@ -230,17 +181,17 @@ def world_configs(config: dict[str, Any]) -> tuple[WorldConfig, WorldConfig]:
 
 
 def algo_class(config: dict[str, Any]) -> type[DictConfig]:
-    """The config dataclass of the run's ``algorithm`` (``TRAINERS``)."""
+    """The config dataclass of the run's ``algorithm`` (``ALGORITHMS``)."""
     try:
-        return TRAINERS[config["algorithm"]][0]
+        return ALGORITHMS[config["algorithm"]].config_class()
     except KeyError:
-        raise SystemExit(f"algorithm: unknown {config.get('algorithm')!r}; valid: {sorted(TRAINERS)}") from None
+        raise SystemExit(f"algorithm: unknown {config.get('algorithm')!r}; valid: {sorted(ALGORITHMS)}") from None
 
 
 def build_trainer(config: dict[str, Any], world: WorldConfig) -> Trainer:
-    """The run's trainer (``TRAINERS[config["algorithm"]]``) for the training world."""
+    """The run's trainer (``ALGORITHMS[config["algorithm"]]``) for the training world."""
     config_class = algo_class(config)
-    trainer_class = TRAINERS[config["algorithm"]][1]
+    trainer_class = ALGORITHMS[config["algorithm"]].trainer_class()
     _misplaced("algo", [k for k in config["algo"] if k not in config_class.__dataclass_fields__],
                WorldConfig.__dataclass_fields__, "world")
     try:
