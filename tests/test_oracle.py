@@ -14,7 +14,9 @@ from planners.gap import GapConfig, plan_gap
 from planners.lattice import Lattice, Workspace
 from planners.oracle import OraclePolicy, plan_oracle
 from planners.variants import GapGreedyPolicy, RVOKeepPolicy
+from envs.world import World
 from planners.rvo import RVOPolicy
+from tests.audit import SweptAudit
 from toolkit.evaluation import evaluate
 
 WORLD = WorldConfig()
@@ -59,6 +61,31 @@ def test_oracle_is_collision_free_and_faster_than_rvo_on_shared_successes() -> N
     assert oracle.success.mean() >= 0.9
     both = oracle.success & rvo.success
     assert oracle.time_to_goal[both].mean() < rvo.time_to_goal[both].mean()
+
+
+@pytest.mark.parametrize("robots, obstacles", [(3, 3), (5, 4)])
+def test_double_integrator_episodes_are_collision_free_and_cover_the_goals(robots: int, obstacles: int) -> None:
+    config = WorldConfig(robots=robots, obstacles=obstacles, dynamics="double_integrator")
+    result = evaluate(OraclePolicy(), config, episodes=24)
+    assert result.info["safety"] == "min" and result.collisions.sum() == 0
+    assert result.success.mean() >= 0.9
+    # The same episodes audited independently (swept motion, python-fcl) until each one's success.
+    policy = OraclePolicy()
+    world = World(config.replace(safety=policy.safety), num_envs=6, seed=3)
+    world.reset()
+    policy.reset(world, np.arange(6))
+    audits = [SweptAudit(config.robot_radius, config.collision_margin, config.bound) for _ in range(6)]
+    done = np.zeros(6, dtype=bool)
+    for _ in range(config.episode_length):
+        before = world.positions.copy()
+        step = world.step(policy.act(world))
+        assert step.collisions[~done].sum() == 0
+        for env in np.flatnonzero(~done):
+            audits[env].step(before[env], world.positions[env], world.obstacle_centres[env], world.obstacle_radii[env])
+        done |= step.success
+        if done.all():
+            break
+    assert sum(a.collisions for a in audits) == 0 and done.mean() >= 0.8
 
 
 def test_rvo_keep_is_rvo_with_the_papers_duplicate_rule() -> None:
