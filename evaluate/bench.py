@@ -282,12 +282,26 @@ def _print_table(results: dict[str, Any]) -> None:
     Console().print(table)
 
 
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``python -m evaluate.bench`` (every option's help names its default)."""
+    parser = argparse.ArgumentParser(
+        prog="python -m evaluate.bench",
+        description="Measure the speed and memory of the toolkit on this machine, side by side with its peers "
+                    "measured in the same run.")
+    parser.add_argument("--peers", action="store_true", help=(
+        "Also measure the peers (mpe2, VMAS and RVO2, from the bench extra) in this run and the ratios against "
+        "them. Default: the toolkit alone."))
+    parser.add_argument("--json", type=Path, default=None, help=(
+        "Write the results, with the machine they were measured on, as JSON to this file. Default: no file."))
+    parser.add_argument("--seconds", type=float, default=2.0, help=(
+        "Measuring time per figure, in seconds. Default: 2."))
+    parser.add_argument("--only", default=None, help=(
+        f"Comma-separated sections to run, of {', '.join(sorted(SECTIONS))}. Default: all of them."))
+    return parser
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
-    parser = argparse.ArgumentParser(prog="python -m evaluate.bench", description=__doc__.splitlines()[0])
-    parser.add_argument("--peers", action="store_true", help="also measure mpe2, VMAS (and later RVO2) in this run")
-    parser.add_argument("--json", type=Path, help="write the results as JSON to this path")
-    parser.add_argument("--seconds", type=float, default=2.0, help="measuring time per figure (default 2 s)")
-    parser.add_argument("--only", help=f"comma-separated sections to run; default all of {sorted(SECTIONS)}")
+    parser = build_parser()
     args = parser.parse_args(argv)
     if args.seconds <= 0:
         parser.error("--seconds must be > 0")

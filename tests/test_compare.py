@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import argparse
 import csv
+import importlib
 import json
+import pkgutil
 import re
 import shutil
 from pathlib import Path
@@ -307,11 +310,36 @@ def test_redirected_table_and_csv_keep_full_numbers(tmp_path: Path, capsys: pyte
                 assert len(value.split(".")[1]) <= 5, (key, value)
 
 
-def test_help_is_plain_sentences_with_defaults() -> None:
-    parser = build_parser()
+COMMAND_LINES = ("evaluate.compare", "evaluate.results", "evaluate.bench", "evaluate.figures.time_to_goal",
+                 "evaluate.figures.training_curves", "evaluate.figures.training_time", "evaluate.figures.trajectories",
+                 "evaluate.figures.velocity_obstacle")
+
+
+def command_line(module: str) -> argparse.ArgumentParser:
+    """The parser of ``python -m module`` (its ``build_parser``; evaluate.results keeps it in orchestration)."""
+    home = "evaluate.results.orchestration" if module == "evaluate.results" else module
+    return importlib.import_module(home).build_parser()
+
+
+def test_every_figure_command_line_is_covered() -> None:
+    import evaluate.figures
+
+    with_main = {f"evaluate.figures.{info.name}" for info in pkgutil.iter_modules(evaluate.figures.__path__)
+                 if hasattr(importlib.import_module(f"evaluate.figures.{info.name}"), "main")}
+    assert with_main == {m for m in COMMAND_LINES if m.startswith("evaluate.figures.")}
+
+
+@pytest.mark.parametrize("module", COMMAND_LINES)
+def test_help_is_plain_sentences_with_defaults(module: str) -> None:
+    """Every option's help is whole sentences without markup and names its default; so is the description."""
+    parser = command_line(module)
+    assert parser.prog == f"python -m {module}"
+    text = parser.description
+    assert text and text[0].isupper() and text.rstrip().endswith(".") and "`" not in text, text
     for action in parser._actions:
         if action.dest == "help":
             continue
         assert action.help and action.help[0].isupper() and action.help.rstrip().endswith("."), action.dest
         assert "Default" in action.help, action.dest
         assert "`" not in action.help and "**" not in action.help, action.dest
+    assert "`" not in parser.format_help()  # and it renders (a stray % would raise here)

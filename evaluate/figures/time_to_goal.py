@@ -175,20 +175,39 @@ def run_compare(args: argparse.Namespace) -> list[tuple[str, dict[str, Any]]]:
     return reports
 
 
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``python -m evaluate.figures.time_to_goal`` (every option's help names its default)."""
+    parser = argparse.ArgumentParser(
+        prog="python -m evaluate.figures.time_to_goal",
+        description="Draw the time to goal of every method over the seeded evaluation episodes, one group of box "
+                    "plots per obstacle count (the paper's time-to-goal figure), from comparison reports or from "
+                    "comparisons run here.")
+    parser.add_argument("--inputs", nargs="+", type=Path, default=None, help=(
+        "JSON reports of python -m evaluate.compare --json, all for the same robots and dynamics. Default: none, "
+        "run the comparisons here with the options below."))
+    parser.add_argument("--obstacles", default="2,3,4", help=(
+        "Comma-separated obstacle counts, one comparison each. Default: 2,3,4."))
+    parser.add_argument("--robots", type=int, default=3, help="Robots per episode. Default: 3.")
+    parser.add_argument("--dynamics", default="holonomic", choices=sorted(DYNAMICS), help=(
+        "Robot dynamics model. Default: holonomic."))
+    parser.add_argument("--episodes", type=int, default=500, help="Episodes per method and obstacle count. "
+                        "Default: 500.")
+    parser.add_argument("--methods", default=",".join(DEFAULT_METHODS), help=(
+        "Comma-separated methods; those without a checkpoint for a configuration, or that do not apply to it, "
+        f"are skipped. Default: {','.join(DEFAULT_METHODS)}."))
+    parser.add_argument("--seed", type=int, default=EVAL_SEED, help=(
+        f"Evaluation seed; episode i uses scenario seed seed + i. Default: {EVAL_SEED}."))
+    parser.add_argument("--workers", type=int, default=2, help=(
+        "Worker processes; the results do not depend on the number. Default: 2."))
+    parser.add_argument("--out", type=Path, default=Path("docs/figures"), help=(
+        "Output folder of the figure, its table and the comparison reports run here. Default: docs/figures."))
+    parser.add_argument("--no-progress", action="store_true", help="Hide the progress bar. Default: shown.")
+    return parser
+
+
 def parse_args(argv: Sequence[str] | None) -> tuple[argparse.ArgumentParser, argparse.Namespace]:
-    parser = argparse.ArgumentParser(prog="python -m evaluate.figures.time_to_goal", description=__doc__.splitlines()[0])
-    parser.add_argument("--inputs", nargs="+", type=Path,
-                        help="compare JSON reports (default: run compare here with the options below)")
-    parser.add_argument("--obstacles", default="2,3,4", help="comma-separated obstacle counts (default 2,3,4)")
-    parser.add_argument("--robots", type=int, default=3)
-    parser.add_argument("--dynamics", default="holonomic", choices=sorted(DYNAMICS))
-    parser.add_argument("--episodes", type=int, default=500)
-    parser.add_argument("--methods", default=",".join(DEFAULT_METHODS),
-                        help="comma-separated methods (default: all; those without a checkpoint are skipped)")
-    parser.add_argument("--seed", type=int, default=EVAL_SEED, help=f"evaluation seed (default {EVAL_SEED})")
-    parser.add_argument("--workers", type=int, default=2, help="processes (results do not depend on it)")
-    parser.add_argument("--out", type=Path, default=Path("docs/figures"), help="output folder (default docs/figures)")
-    parser.add_argument("--no-progress", action="store_true")
+    """The parser and the checked options (errors name the option)."""
+    parser = build_parser()
     args = parser.parse_args(argv)
     try:
         args.obstacles = sorted({int(k) for k in args.obstacles.split(",") if k.strip()})

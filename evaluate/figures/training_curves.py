@@ -130,15 +130,25 @@ def write_table(path: Path, rows: list[dict[str, object]]) -> Path:
     return path
 
 
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``python -m evaluate.figures.training_curves`` (every option's help names its default)."""
+    parser = argparse.ArgumentParser(
+        prog="python -m evaluate.figures.training_curves",
+        description="Draw the validation curves of training runs, the mean and std over seeds (the paper's "
+                    "MARL+RVO against C-PPO training figure).")
+    parser.add_argument("--runs", nargs="+", default=[COMMITTED_RUNS], help=(
+        "Run folders, folders of runs or glob patterns (quote them). "
+        f"Default: {COMMITTED_RUNS}, the committed run records."))
+    parser.add_argument("--max-steps", type=int, default=None, help=(
+        "Cut every run at this many environment steps, a common range when seeds ran for different budgets. "
+        "Default: no cut."))
+    parser.add_argument("--out", type=Path, default=Path("docs/figures"), help=(
+        "Output folder of the figures and their table. Default: docs/figures."))
+    return parser
+
+
 def main(argv: Sequence[str] | None = None) -> list[Path]:
-    parser = argparse.ArgumentParser(prog="python -m evaluate.figures.training_curves",
-                                     description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", nargs="+", default=[COMMITTED_RUNS],
-                        help="run folders, folders of runs or glob patterns (quote them; default "
-                             f"'{COMMITTED_RUNS}', the committed run records)")
-    parser.add_argument("--max-steps", type=int, help="cut every run at this many environment steps (a common "
-                        "range when seeds ran for different budgets)")
-    parser.add_argument("--out", type=Path, default=Path("docs/figures"), help="output folder (default docs/figures)")
+    parser = build_parser()
     args = parser.parse_args(argv)
     if args.max_steps is not None and args.max_steps < 1:
         parser.error("--max-steps must be >= 1")

@@ -135,19 +135,29 @@ def write_table(path: Path, results: Sequence[Convergence]) -> Path:
     return path
 
 
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``python -m evaluate.figures.training_time`` (every option's help names its default)."""
+    parser = argparse.ArgumentParser(
+        prog="python -m evaluate.figures.training_time",
+        description="Draw the training time to convergence of training runs against the number of robots.")
+    parser.add_argument("--runs", nargs="+", default=[COMMITTED_RUNS], help=(
+        "Run folders, folders of runs or glob patterns (quote them). "
+        f"Default: {COMMITTED_RUNS}, the committed run records."))
+    parser.add_argument("--fraction", type=float, default=0.9, help=(
+        "A run has converged at its first validation with at least this fraction of its best validation success "
+        "rate. Default: 0.9."))
+    parser.add_argument("--min-success", type=float, default=0.5, help=(
+        "A run whose best validation success rate is below this never converged. Default: 0.5."))
+    parser.add_argument("--target", type=float, default=None, help=(
+        "Instead of the relative rule, a run has converged when its validation success rate first reaches this "
+        "absolute value, e.g. 0.9. Default: none, the relative rule."))
+    parser.add_argument("--out", type=Path, default=Path("docs/figures"), help=(
+        "Output folder of the figure and its table. Default: docs/figures."))
+    return parser
+
+
 def main(argv: Sequence[str] | None = None) -> list[Path]:
-    parser = argparse.ArgumentParser(prog="python -m evaluate.figures.training_time", description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", nargs="+", default=[COMMITTED_RUNS],
-                        help="run folders, folders of runs or glob patterns (quote them; default "
-                             f"'{COMMITTED_RUNS}', the committed run records)")
-    parser.add_argument("--fraction", type=float, default=0.9,
-                        help="converged at this fraction of the run's best validation success rate (default 0.9)")
-    parser.add_argument("--min-success", type=float, default=0.5,
-                        help="a run whose best validation success is below this never converged (default 0.5)")
-    parser.add_argument("--target", type=float, default=None,
-                        help="instead: converged when the validation success rate first reaches this absolute value, "
-                             "e.g. 0.9 (default: none, the relative rule)")
-    parser.add_argument("--out", type=Path, default=Path("docs/figures"), help="output folder (default docs/figures)")
+    parser = build_parser()
     args = parser.parse_args(argv)
     if args.target is not None and not 0.0 < args.target <= 1.0:
         parser.error(f"--target must be in (0, 1], got {args.target}")

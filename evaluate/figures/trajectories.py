@@ -253,7 +253,8 @@ def _file_name(method: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", method)
 
 
-def main(argv: Sequence[str] | None = None) -> list[Path]:
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``python -m evaluate.figures.trajectories`` (every option's help names its default)."""
     parser = argparse.ArgumentParser(prog="python -m evaluate.figures.trajectories",
                                      description="Draw robot trajectories of seeded evaluation episodes.")
     parser.add_argument("--method", default="marl-rvo", help="Method to draw (any name evaluate.compare accepts, "
@@ -272,6 +273,11 @@ def main(argv: Sequence[str] | None = None) -> list[Path]:
     parser.add_argument("--size", type=int, default=512, help="Panel size in pixels (at 150 dpi). Default: 512.")
     parser.add_argument("--out", type=Path, default=Path("docs/figures"), help="Output folder. Default: docs/figures.")
     parser.add_argument("--no-progress", action="store_true", help="Hide the progress bar. Default: shown.")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> list[Path]:
+    parser = build_parser()
     args = parser.parse_args(argv)
     for name in ("robots", "episodes"):
         if getattr(args, name) < 1:

@@ -86,9 +86,19 @@ def plot_min_vs_sigmoid(path: Path, config: WorldConfig, sharpness: tuple[float,
     plt.close(figure)
 
 
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``python -m evaluate.figures.velocity_obstacle`` (its option's help names its default)."""
+    parser = argparse.ArgumentParser(
+        prog="python -m evaluate.figures.velocity_obstacle",
+        description="Draw the velocity-obstacle figures (the unsafe set, and the min and sigmoid projections) from "
+                    "the geometry code the world uses.")
+    parser.add_argument("--out", type=Path, default=Path("docs/figures"), help=(
+        "Output folder of the figures. Default: docs/figures."))
+    return parser
+
+
 def main(argv: list[str] | None = None) -> list[Path]:
-    parser = argparse.ArgumentParser(prog="python -m evaluate.figures.velocity_obstacle", description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("docs/figures"), help="output folder (default docs/figures)")
+    parser = build_parser()
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     config = WorldConfig()

@@ -76,26 +76,44 @@ def _write_report(path: Path, report: dict) -> Path:
     return path
 
 
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``python -m evaluate.results`` (every option's help names its default)."""
+    parser = argparse.ArgumentParser(
+        prog="python -m evaluate.results",
+        description="Render docs/RESULTS.md from the comparison files, after running the missing or stale "
+                    "comparisons (with --run) and drawing the figures (with --figures).")
+    parser.add_argument("--results", type=Path, default=Path("results"), help=(
+        "Results folder that holds the comparison files. Default: results."))
+    parser.add_argument("--figures-dir", type=Path, default=Path("docs/figures"), help=(
+        "Folder of the figures that the document shows and --figures draws. Default: docs/figures."))
+    parser.add_argument("--checkpoints", type=Path, default=Path("checkpoints"), help=(
+        "Folder of the shipped checkpoints that the document lists; --run always evaluates the repository's own. "
+        "Default: checkpoints."))
+    parser.add_argument("--notes", type=Path, default=NOTES, help=(
+        f"Hand-written notes included verbatim. Default: {NOTES}."))
+    parser.add_argument("--out", type=Path, default=Path("docs/RESULTS.md"), help=(
+        "The document to write. Default: docs/RESULTS.md."))
+    parser.add_argument("--run", action="store_true", help=(
+        "First run the missing or stale comparisons. Default: run nothing, render the files there are."))
+    parser.add_argument("--force", action="store_true", help=(
+        "With --run, rerun every configuration, current or not. Default: only the missing or stale ones."))
+    parser.add_argument("--configs", default=",".join(k.name for k in RUN_CONFIGS), help=(
+        "With --run, the comma-separated configurations of the fixed list to run. Default: all of them."))
+    parser.add_argument("--episodes", type=int, default=EPISODES, help=(
+        f"Episodes per method. Default: {EPISODES}."))
+    parser.add_argument("--workers", type=int, default=WORKERS, help=(
+        f"Worker processes for --run; the results do not depend on the number. Default: {WORKERS}."))
+    parser.add_argument("--figures", action="store_true", help=(
+        "First draw the figures into --figures-dir. Default: use the figures already there."))
+    parser.add_argument("--date", default=None, help=(
+        "The generated-on date of the document, as YYYY-MM-DD. Default: today."))
+    parser.add_argument("--no-progress", action="store_true", help="Hide the progress bars. Default: shown.")
+    return parser
+
+
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog="python -m evaluate.results", description=__doc__.splitlines()[0],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--results", type=Path, default=Path("results"), help="results folder (default results)")
-    parser.add_argument("--figures-dir", type=Path, default=Path("docs/figures"),
-                        help="figures folder (default docs/figures)")
-    parser.add_argument("--checkpoints", type=Path, default=Path("checkpoints"),
-                        help="shipped checkpoints (default checkpoints; --run evaluates the repository's own)")
-    parser.add_argument("--notes", type=Path, default=NOTES,
-                        help=f"hand-written notes included verbatim (default {NOTES})")
-    parser.add_argument("--out", type=Path, default=Path("docs/RESULTS.md"), help="output (default docs/RESULTS.md)")
-    parser.add_argument("--run", action="store_true", help="first run the missing or stale comparisons")
-    parser.add_argument("--force", action="store_true", help="with --run: rerun every configuration")
-    parser.add_argument("--configs", default=",".join(k.name for k in RUN_CONFIGS),
-                        help="with --run: which configurations of the fixed list (default all)")
-    parser.add_argument("--episodes", type=int, default=EPISODES, help=f"episodes per method (default {EPISODES})")
-    parser.add_argument("--workers", type=int, default=WORKERS, help=f"processes for --run (default {WORKERS})")
-    parser.add_argument("--figures", action="store_true", help="first draw the figures into --figures-dir")
-    parser.add_argument("--date", default=None, help="the 'generated on' date (default today)")
-    parser.add_argument("--no-progress", action="store_true")
+    """Parse and check the options (errors name the option)."""
+    parser = build_parser()
     args = parser.parse_args(argv)
     known = {k.name: k for k in RUN_CONFIGS}
     wanted = [c for c in args.configs.split(",") if c]
