@@ -80,6 +80,27 @@ def test_short_training_run_writes_a_checkpoint_that_loads_and_acts(method: str,
                           _act(make_policy(method, checkpoint=out / "best"), world))
 
 
+@pytest.mark.parametrize("method", ["marl-rvo", "cppo"])
+def test_double_integrator_run_trains_and_its_checkpoint_is_collision_free_under_min(method: str,
+                                                                                     tmp_path: Path) -> None:
+    out = tmp_path / method
+    steps = 256 if method == "cppo" else 320
+    assert run(method, out, steps, "--dynamics", "double_integrator") == 0
+    meta = json.loads((out / "latest" / "meta.json").read_text())
+    assert meta["world"]["dynamics"] == "double_integrator" and meta["world"]["safety"] == "sigmoid"
+    assert meta["steps"] == steps and meta["inference_safety"] == "min"
+
+    policy = make_policy(method, checkpoint=out)
+    assert policy.safety == "min"
+    world_config = WorldConfig(dynamics="double_integrator", episode_length=100)
+    result = evaluate(policy, world_config, episodes=8)
+    assert result.info["safety"] == "min" and result.collisions.sum() == 0
+    world = World(WorldConfig(episode_length=20, safety="min"), num_envs=2)  # holonomic: not this checkpoint's
+    world.reset(seed=1)
+    with pytest.raises(CheckpointError, match="double_integrator"):
+        policy.reset(world, np.array([1, 2]))
+
+
 @pytest.mark.slow
 def test_same_seed_same_run_gives_identical_parameters(tmp_path: Path) -> None:
     run("marl-rvo", tmp_path / "a", 240, "--seed", "3")
