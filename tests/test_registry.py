@@ -74,3 +74,29 @@ def test_every_row_is_a_policy_registered_by_the_rows_module() -> None:
     assert set(METHODS) <= registered, f"rows without a registered policy: {sorted(set(METHODS) - registered)}"
     wrong = {name: POLICIES[name].__module__ for name, row in METHODS.items() if POLICIES[name].__module__ != row.module}
     assert not wrong, f"registered by another module than the row's: {wrong}"
+
+
+def test_paper_results_rows_are_paper_methods_and_cover_the_papers_numbers() -> None:
+    from evaluate.results.claims import PAPER_COLLISIONS
+
+    with pytest.raises(ValueError, match="paper_results needs role 'paper'"):
+        Method("x", "X", "black", "planners.rvo", "none", role="reference", paper_results=True)
+    assert all(METHODS[m].paper_results for m in PAPER_COLLISIONS)  # Table I's methods are rows the paper reports on
+
+
+def test_the_collision_table_shows_the_methods_the_paper_reports_on_and_no_other() -> None:
+    from pathlib import Path
+
+    from evaluate.results.loading import load_results
+    from evaluate.results.reference import SAFETY_METHODS, VO_ONLY_LABEL, extra_runs
+    from evaluate.results.rendering import section_paper_table
+
+    root = Path(__file__).resolve().parents[1]
+    results = load_results(root / "results", root / "checkpoints")
+    rows = [line for line in section_paper_table(results) if line.startswith("| ") and not line.startswith("| method")]
+    shown = {row.split(" | ")[0][2:] for row in rows} - {VO_ONLY_LABEL}
+    assert shown == {m.label for m in METHODS.values() if m.paper_results}
+    measured = {m for entry in results.configs.values() for m in entry.methods}
+    assert {"oracle", "rvo-keep", "marl-rvo-assigned"} <= measured  # measured, yet none is one of the paper's rows
+    assert all(set(r.methods) == set(SAFETY_METHODS) for r in extra_runs() if r.safety is not None)
+    assert set(SAFETY_METHODS) == {m.name for m in METHODS.values() if m.safety_runs}

@@ -3,8 +3,10 @@
 Every method the toolkit knows is one ``Method`` row of ``METHODS``: its name (the registry name of its
 ``Policy``), the label and colour used by every table and figure, the module whose import registers its
 ``Policy`` (``toolkit.policy`` imports these), and for learned methods the trainer (``algorithm``, a key of
-``toolkit.train.TRAINERS``) and the world safety mode in training and at evaluation, and its ``role``: one of
-the paper's methods, a reference row or an ablation (the paper's claims compare the paper's methods only).
+``toolkit.algorithms.ALGORITHMS``) and the world safety mode in training and at evaluation, and its ``role``:
+one of the paper's methods, a reference row or an ablation (the paper's claims compare the paper's methods
+only); which rows the paper reports results for, and which ``evaluate.results`` measures under both safety
+layers (``paper_results``, ``safety_runs``).
 ``evaluate.compare``, ``evaluate.results``, ``evaluate.figures``, ``toolkit.ship``, ``toolkit.train`` and
 ``toolkit.policy`` read this table instead of keeping lists of their own. Adding a method is one row here
 plus the module that registers it (and, if learned, its YAML ``toolkit/configs/<name>.yaml``).
@@ -38,12 +40,14 @@ class Method:
     color: str  # matplotlib colour, the same in every figure
     module: str  # the module whose import registers its Policy
     eval_safety: str  # world safety at evaluation and inference ("none": the method must be safe on its own)
-    algorithm: str | None = None  # learned methods: the trainer (key of toolkit.train.TRAINERS); None: a planner
+    algorithm: str | None = None  # learned methods: the learner (key of toolkit.algorithms.ALGORITHMS); None: a planner
     train_safety: str | None = None  # learned methods: world safety while training
     compare: str = "default"  # "default": in evaluate.compare's default list; "shipped": once a checkpoint is shipped;
     # "request": only when named in --methods (reference variants)
     role: str = "paper"  # "paper": one of the paper's methods, a peer in its claims; "reference": a yardstick
     # (oracle, variants of a baseline); "ablation": a variant of a paper method (not the paper's recipe)
+    paper_results: bool = False  # the paper reports results of it (Sec. IV): a row of RESULTS.md's collision table
+    safety_runs: bool = False  # also measured under --safety vo and --safety min (RESULTS.md's safety section)
 
     def __post_init__(self) -> None:
         if self.eval_safety not in SAFETY_MODES:
@@ -56,6 +60,8 @@ class Method:
             raise ValueError(f"{self.name}: compare must be one of {COMPARE_CHOICES}, got {self.compare!r}")
         if self.role not in ROLE_CHOICES:
             raise ValueError(f"{self.name}: role must be one of {ROLE_CHOICES}, got {self.role!r}")
+        if self.paper_results and self.role != "paper":
+            raise ValueError(f"{self.name}: paper_results needs role 'paper', got {self.role!r}")
 
     @property
     def learned(self) -> bool:
@@ -72,11 +78,12 @@ class Method:
 
 
 _ROWS: tuple[Method, ...] = (
-    Method("marl", "MARL", "tab:red", "toolkit.learned", "none", "maddpg", "none"),
-    Method("marl-rvo", "MARL+RVO", "tab:blue", "toolkit.learned", "min", "maddpg", "sigmoid"),
-    Method("cppo", "C-PPO", "tab:orange", "toolkit.learned", "min", "ppo", "sigmoid"),
-    Method("rvo", "RVO", "tab:green", "planners.rvo", "none"),
-    Method("gap", "GAP", "tab:purple", "planners.gap_policy", "none"),
+    Method("marl", "MARL", "tab:red", "toolkit.learned", "none", "maddpg", "none", paper_results=True),
+    Method("marl-rvo", "MARL+RVO", "tab:blue", "toolkit.learned", "min", "maddpg", "sigmoid", paper_results=True,
+           safety_runs=True),
+    Method("cppo", "C-PPO", "tab:orange", "toolkit.learned", "min", "ppo", "sigmoid", paper_results=True),
+    Method("rvo", "RVO", "tab:green", "planners.rvo", "none", paper_results=True, safety_runs=True),
+    Method("gap", "GAP", "tab:purple", "planners.gap_policy", "none", paper_results=True),
     Method("capt", "CAPT", "tab:brown", "planners.capt", "none"),
     Method("oracle", "Oracle (optimal assignment, shortest paths)", "black", "planners.oracle", "min",
            role="reference"),
@@ -85,7 +92,7 @@ _ROWS: tuple[Method, ...] = (
     Method("gap-greedy", "GAP, greedy assignment, full speed", "tab:pink", "planners.variants", "none",
            compare="request", role="reference"),
     Method("marl-rvo-assigned", "MARL+RVO, assignment-shaped reward (not the paper's)", "tab:cyan", "toolkit.learned",
-           "min", "maddpg", "sigmoid", compare="shipped", role="ablation"),
+           "min", "maddpg", "sigmoid", compare="shipped", role="ablation", safety_runs=True),
     Method("marl-assigned", "MARL, assignment-shaped reward (not the paper's)", "tab:gray", "toolkit.learned",
            "none", "maddpg", "none", compare="shipped", role="ablation"),
 )

@@ -22,12 +22,13 @@ from evaluate.results.claims import MIN_SUCCESSES, PAPER_COLLISIONS, PAPER_OBSTA
 from evaluate.results.formatting import fmt, name, ordered, pct, table
 from evaluate.results.loading import (ConfigResults, Measurement, Results, checkpoint_hashes, checkpoints_stale_reason,
                                       compare_command, ordered_configs)
-from toolkit.methods import ConfigKey
+from toolkit.methods import METHODS, ConfigKey
 
-REFERENCE_METHODS = ("oracle", "rvo-keep", "gap-greedy")
+REFERENCE_METHODS = tuple(m.name for m in METHODS.values() if m.role == "reference")  # the table's reference rows
+VARIANTS = tuple(m for m in REFERENCE_METHODS if METHODS[m].compare == "request")  # variants of a baseline
 VO_ONLY = "vo"  # the paper's layer alone (evaluate.compare --safety vo)
 VO_ONLY_LABEL = "MARL+RVO, the paper's VO layer only"
-SAFETY_METHODS = ("rvo", "marl-rvo", "marl-rvo-assigned")  # the --safety vo / min runs
+SAFETY_METHODS = tuple(m.name for m in METHODS.values() if m.safety_runs)  # the --safety vo / min runs
 
 
 @dataclass(frozen=True)
@@ -50,7 +51,7 @@ def extra_runs() -> tuple[ExtraRun, ...]:
     """The extra files (module docstring); the ``vo`` runs only where the world has that safety mode."""
     from envs.config import SAFETY_MODES
 
-    runs = [ExtraRun("reference", ConfigKey(3, PAPER_OBSTACLES, "holonomic"), ("oracle", "rvo", "gap", *REFERENCE_METHODS[1:]))]
+    runs = [ExtraRun("reference", ConfigKey(3, PAPER_OBSTACLES, "holonomic"), ("oracle", "rvo", "gap", *VARIANTS))]
     runs += [ExtraRun("reference", ConfigKey(n, PAPER_OBSTACLES, "holonomic"), ("oracle", "rvo", "gap")) for n in (4, 5)]
     for n in (3, 4, 5):
         key = ConfigKey(n, PAPER_OBSTACLES, "holonomic")

@@ -21,8 +21,10 @@ from evaluate.results.loading import (EPISODES, LEARNED, MADDPG_BENCH, RUN_CONFI
 from evaluate.results.reference import (brakes_cells, section_reference, section_safety, success_cell, time_cell,
                                         vo_only_rows)
 from toolkit.checkpoint import machine_info
-from toolkit.methods import ConfigKey, default_compare_methods
+from toolkit.methods import METHODS, ConfigKey, default_compare_methods
 
+PAPER_RESULTS = tuple(m.name for m in METHODS.values() if m.paper_results)  # the methods the paper reports on
+PAPER_MADDPG = tuple(m for m in PAPER_RESULTS if METHODS[m].algorithm == "maddpg")  # its MADDPG methods (setup)
 MADDPG_BENCH_COMMAND = ("python -m evaluate.bench --only maddpg_updates_per_s_B1024,maddpg_training_env_steps_per_s "
                         "--seconds 3 --json")
 FIGURE_CAPTIONS = {
@@ -132,7 +134,7 @@ def section_paper_table(results: Results) -> list[str]:
              f"{CITE_TABLE}: number of collisions over {PAPER_RUNS} runs with {PAPER_OBSTACLES} obstacles (holonomic). "
              "The paper does not say whether it counts contacts or episodes with a contact; both are given.", ""]
     rows = []
-    for method in ordered(set(PAPER_COLLISIONS) | {"cppo", "rvo", "gap"}):
+    for method in ordered(set(PAPER_COLLISIONS) | set(PAPER_RESULTS)):
         for robots in (3, 4, 5):
             paper = PAPER_COLLISIONS.get(method, {}).get(robots)
             entry = results.configs.get(ConfigKey(robots, PAPER_OBSTACLES, "holonomic"))
@@ -186,7 +188,7 @@ def setup_rows(results: Results) -> list[tuple[str, str, str, bool]]:
             source = "comparison files"
         else:
             values = {(r["meta"].get("algo") or {}).get(key) for r in results.checkpoints
-                      if r["method"] in ("marl", "marl-rvo")}
+                      if r["method"] in PAPER_MADDPG}
             source = "shipped MADDPG checkpoints"
         values.discard(None)
         if not values:
@@ -344,7 +346,7 @@ def section_figures(figures_dir: Path, out_dir: Path, results_dir: Path) -> list
 def section_differences(results: Results, claim_list: list[Claim], notes: Path | None) -> list[str]:
     lines = ["## Differences from the paper", "", "### Measured", ""]
     items = []
-    for method in ("marl", "marl-rvo"):
+    for method in ordered(PAPER_COLLISIONS):
         for robots, paper in sorted(PAPER_COLLISIONS[method].items()):
             entry = results.configs.get(ConfigKey(robots, PAPER_OBSTACLES, "holonomic"))
             m = entry.methods.get(method) if entry else None
