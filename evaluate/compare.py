@@ -9,11 +9,15 @@ given with ``--checkpoint`` / ``--run``; a method that does not apply to the con
 obstacles) or has no checkpoint for it is reported as skipped with the reason. Methods are registered names,
 entry points of installed packages (group ``unlabeled_nav.methods``) or user classes given as ``module:Class``
 (``toolkit/user_methods.py``). ``--scenario FILE`` runs hand-written scenarios (one episode each) instead of
-sampled ones; ``--safety MODE`` runs every method under one world safety mode instead of its own.
+sampled ones; ``--safety MODE`` runs every method under one world safety mode instead of its own;
+``--world KEY=VALUE`` (repeatable) changes a setting of the evaluation world (dotted keys into ``WorldConfig``,
+``velocity_obstacle.time_horizon=1.0``, ``collision_margin=0.02``; parsed by the training CLI's ``--set``), for
+every method: checkpoints still load (robots, obstacles, dynamics and the safety mode keep their own flags).
 
 JSON shape (stable; keys are only ever added)::
 
-    {"config": {"world", "episodes", "seed", "workers", "methods", "safety", "checkpoint", "scenario", "stats"},
+    {"config": {"world", "episodes", "seed", "workers", "methods", "safety", "world_overrides", "checkpoint",
+                "scenario", "stats"},
      "methods": {NAME: {"episodes", "successes", "success_rate", "success_interval": {"low", "high", "confidence"},
                         "collisions", "collision_episodes",
                         "time_to_goal": {"mean", "median", "p25", "p75"},
@@ -25,6 +29,10 @@ JSON shape (stable; keys are only ever added)::
                                         "collisions": [int, ...], "brakes": [int, ...]}}},
      "skipped": {NAME: REASON},
      "machine": {"cpu", "cores", "python", "torch", "numba", "stable-baselines3", "numpy"}}
+
+``config.world`` is the evaluation world, ``--world`` settings applied; ``config.world_overrides`` lists those
+settings as given (``[]`` without any; written by the command line and ``evaluate.results --run``, absent from
+reports of the ``compare`` function alone).
 
 Time to goal is over successful episodes only (success requires no collision, so for MARL this is
 the paper's "collision-free runs only"); ``time_to_goal_interval`` is a seeded percentile bootstrap interval
@@ -45,13 +53,14 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 import math
 import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -74,6 +83,8 @@ TABLE_NOTE = ("Time to goal: seconds, successful episodes only (success: every g
               "Success: 95% Wilson interval. Step: policy time per environment-step in milliseconds "
               "(batches of up to 250 environments, compile time excluded). Brakes: robot-steps stopped by the "
               "world's braking fallback.")
+WORLD_FLAGS = {"robots": "--robots", "obstacles": "--obstacles", "dynamics": "--dynamics", "safety": "--safety"}
+"""World settings that ``--world`` refuses: each has its own flag (and the first three fix a checkpoint's world)."""
 
 
 def per_episode(result: EvaluationResult, dt: float) -> dict[str, list[Any]]:
@@ -129,6 +140,53 @@ def summarize(result: EvaluationResult, dt: float, robots: int) -> dict[str, Any
         "wall_time_s": result.wall_time_s,
         "per_episode": per_episode(result, dt),
     }
+
+
+# ---------------------------------------------------------------------------------------------- world
+
+
+def _check_world_keys(changes: Mapping[str, Any], node: Any, prefix: str = "") -> None:
+    """ValueError naming the first key of ``changes`` (nested mappings) that is not a field of the dataclass
+    ``node``, or that has its own flag (``WORLD_FLAGS``)."""
+    valid = [f.name for f in dataclasses.fields(node) if f"{prefix}{f.name}" not in WORLD_FLAGS]
+    for key, value in changes.items():
+        dotted = f"{prefix}{key}"
+        if dotted in WORLD_FLAGS:
+            raise ValueError(f"--world {dotted}: set it with {WORLD_FLAGS[dotted]}, not --world")
+        if key not in valid:
+            raise ValueError(f"--world {dotted}: unknown key; valid: {', '.join(valid)}")
+        child = getattr(node, key)
+        if dataclasses.is_dataclass(child) and isinstance(value, Mapping):
+            _check_world_keys(value, child, f"{dotted}.")
+
+
+def apply_world_overrides(config: WorldConfig, assignments: Sequence[str]) -> WorldConfig:
+    """``config`` with each ``KEY=VALUE`` of ``assignments`` applied in order (``--world``: dotted keys into
+    ``WorldConfig``, values parsed as YAML by the training CLI's ``--set`` parser, ``toolkit.train.apply_override``).
+    A malformed assignment, an unknown key, a key with its own flag or a value the world refuses is a one-line
+    ``ValueError`` naming the assignment."""
+    from toolkit.train import apply_override
+
+    for assignment in assignments:
+        changes: dict[str, Any] = {}
+        try:
+            apply_override({"world": changes}, f"world.{assignment}")
+        except SystemExit as error:  # its messages name --set world.KEY: say --world KEY
+            raise ValueError(str(error).replace("--set 'world.", "--world '").replace("--set world.", "--world ")) \
+                from None
+        _check_world_keys(changes, config)
+        try:
+            config = config.replace(**changes)
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"--world {assignment}: {error}") from None
+    return config
+
+
+def with_world_overrides(report: dict[str, Any], assignments: Sequence[str]) -> dict[str, Any]:
+    """``report`` (of ``compare`` on a world built by ``apply_world_overrides(..., assignments)``) with the
+    assignments recorded as ``config.world_overrides``; the command line and ``evaluate.results --run`` write it."""
+    report["config"]["world_overrides"] = list(assignments)
+    return report
 
 
 # ---------------------------------------------------------------------------------------------- running
@@ -270,6 +328,8 @@ def describe(report: dict[str, Any]) -> str:
     parts = [f"{w['robots']} robots", f"{w['obstacles']} obstacles", f"{w['dynamics']} dynamics",
              f"{c['episodes']} episodes", f"seed {c['seed']}",
              f"safety {safety} for every method" if safety else "each method's own safety mode"]
+    if c.get("world_overrides"):
+        parts.append(f"world {' '.join(c['world_overrides'])}")
     if c.get("scenario"):
         parts.append(f"scenarios from {c['scenario']}")
     if c.get("checkpoint"):
@@ -414,6 +474,11 @@ def build_parser() -> argparse.ArgumentParser:
         "World safety mode for every method, overriding each method's own ("
         + ", ".join(f"{mode}: {SAFETY_HELP[mode]}" for mode in SAFETY_MODES if mode in SAFETY_HELP)
         + "). Default: each method's own."))
+    parser.add_argument("--world", action="append", default=[], metavar="KEY=VALUE", help=(
+        "Change a setting of the evaluation world for every method (repeatable): a dotted key into the world "
+        "configuration (envs/config.py), e.g. velocity_obstacle.time_horizon=1.0 or collision_margin=0.02, the "
+        "value read as YAML. Robots, obstacles, dynamics and the safety mode have their own options. "
+        "Default: the world's defaults."))
     source = parser.add_mutually_exclusive_group()
     source.add_argument("--checkpoint", type=Path, default=None, help=(
         "Checkpoint folder of your own trained model, evaluated for the one learned method in --methods instead "
@@ -506,7 +571,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     world.update({k: getattr(args, k) for k in ("robots", "obstacles", "dynamics") if getattr(args, k) is not None})
     args.episodes = len(args.scenarios) if args.scenarios is not None else (args.episodes or 500)
     try:
-        args.config = WorldConfig(**world)
+        args.config = apply_world_overrides(WorldConfig(**world), args.world)
         if args.scenarios is None:  # every episode sampled here: a crowded request fails in one line, not in a worker
             args.scenarios = episode_scenarios(args.config, args.episodes, args.seed,
                                                f"--robots {args.config.robots} --obstacles {args.config.obstacles}")
@@ -519,9 +584,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parse_args(argv)
-    report = compare(args.methods, args.config, args.episodes, args.seed, args.workers, progress=not args.no_progress,
-                     safety=args.safety, checkpoint=args.checkpoint_info, scenarios=args.scenarios,
-                     scenario_file=None if args.scenario is None else str(args.scenario))
+    report = with_world_overrides(compare(
+        args.methods, args.config, args.episodes, args.seed, args.workers, progress=not args.no_progress,
+        safety=args.safety, checkpoint=args.checkpoint_info, scenarios=args.scenarios,
+        scenario_file=None if args.scenario is None else str(args.scenario)), args.world)
     print_table(report)
     if args.json:
         args.json.write_text(json.dumps(report, indent=2))

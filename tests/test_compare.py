@@ -343,3 +343,67 @@ def test_help_is_plain_sentences_with_defaults(module: str) -> None:
         assert "Default" in action.help, action.dest
         assert "`" not in action.help and "**" not in action.help, action.dest
     assert "`" not in parser.format_help()  # and it renders (a stray % would raise here)
+
+
+# --- --world: settings of the evaluation world ---------------------------------------------------------------
+def test_world_settings_reach_the_world_and_the_report(head_on: Path) -> None:
+    """Head-on at full speed: a wider margin makes the brake stop them earlier and more often, a shorter VO horizon
+    (0.2 s, below the 0.5 s default) makes the layer react later, so it projects more; both are recorded: the
+    world the report ran in and the settings as given."""
+    runs = {}
+    for name, settings in (("default", []), ("margin", ["collision_margin=0.04"]),
+                           ("horizon", ["velocity_obstacle.time_horizon=0.2", "velocity_obstacle.tolerance=1e-8"])):
+        out = head_on.parent / f"{name}.json"
+        main(["--methods", "goalindex:GoalIndex", "--scenario", str(head_on), "--safety", "min", "--workers", "1",
+              "--json", str(out), "--no-progress", *(a for s in settings for a in ("--world", s))])
+        runs[name] = json.loads(out.read_text())
+    default, margin, horizon = (runs[n]["config"] for n in ("default", "margin", "horizon"))
+    assert default["world_overrides"] == [] and default["world"] == WorldConfig(robots=2, obstacles=0).to_dict()
+    assert margin["world_overrides"] == ["collision_margin=0.04"] and margin["world"]["collision_margin"] == 0.04
+    assert horizon["world"]["velocity_obstacle"] == {"time_horizon": 0.2, "sigmoid_sharpness": 6.0, "tolerance": 1e-8}
+    assert {k: v for k, v in margin["world"].items() if k != "collision_margin"} == \
+           {k: v for k, v in default["world"].items() if k != "collision_margin"}  # nothing else changed
+    outcomes = {n: runs[n]["methods"]["goalindex:GoalIndex"] for n in runs}
+    assert all(o["collisions"] == 0 and o["successes"] == 2 for o in outcomes.values())
+    assert outcomes["margin"]["brakes_per_episode"] > outcomes["default"]["brakes_per_episode"]
+    assert outcomes["horizon"]["projections_per_episode"] > outcomes["default"]["projections_per_episode"]
+    for name in ("margin", "horizon"):
+        assert min(outcomes[name]["per_episode"]["time_to_goal_s"]) > max(
+            outcomes["default"]["per_episode"]["time_to_goal_s"]), name
+
+
+def test_world_settings_keep_checkpoints_loading(tmp_path: Path) -> None:
+    method, _ = shipped_checkpoint()
+    out = tmp_path / "r.json"
+    with pytest.warns(UserWarning, match="collision_margin=0.01->0.02"):  # a world unlike training's: said, not refused
+        main(["--methods", method, "--episodes", "2", "--workers", "1", "--world", "collision_margin=0.02",
+              "--json", str(out), "--no-progress"])
+    report = json.loads(out.read_text())
+    assert list(report["methods"]) == [method] and not report["skipped"]
+    assert report["config"]["world"]["collision_margin"] == 0.02
+
+
+def test_world_setting_errors_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture,
+                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    def no_evaluation(*args, **kwargs):
+        raise AssertionError("the evaluation started")
+
+    monkeypatch.setattr(compare_module, "compare", no_evaluation)
+    cases = (("velocity_obstacle.horizon=1", "--world velocity_obstacle.horizon: unknown key; valid: time_horizon"),
+             ("margin=0.02", "--world margin: unknown key; valid: bound"),
+             ("robots=4", "--world robots: set it with --robots, not --world"),
+             ("safety=none", "--world safety: set it with --safety"),
+             ("collision_margin", "--world 'collision_margin': expected key=value"),
+             ("collision_margin=-0.01", "--world collision_margin=-0.01: collision_margin: must be finite and >= 0"),
+             ("velocity_obstacle.time_horizon=fast", "time_horizon: must be finite and > 0, got 'fast'"),
+             ("max_speed=2", "--world max_speed=2: max_speed: two robots closing at max_speed"))
+    for setting, message in cases:
+        with pytest.raises(SystemExit):
+            main(["--methods", "rvo", "--world", setting])
+        err = capsys.readouterr().err
+        assert message in err and "Traceback" not in err, (setting, err)
+        assert len([line for line in err.splitlines() if line.startswith("python -m evaluate.compare: error")]) == 1
+        assert "valid: robots" not in err  # the keys with their own flag are not offered
+    config = compare_module.apply_world_overrides(WorldConfig(), ["velocity_obstacle.time_horizon=2",
+                                                                  "velocity_obstacle.sigmoid_sharpness=9"])
+    assert (config.velocity_obstacle.time_horizon, config.velocity_obstacle.sigmoid_sharpness) == (2.0, 9.0)

@@ -14,7 +14,7 @@ import yaml
 from envs.config import WorldConfig
 from evaluate.figures import time_to_goal, training_curves, training_time, trajectories, velocity_obstacle
 from evaluate.figures.runs import load_run, mean_std
-from toolkit.evaluation import evaluate, evaluation_scenarios
+from toolkit.evaluation import EVAL_SEED, evaluate, evaluation_scenarios
 from toolkit.policy import make_policy
 from toolkit.train import CSV_FIELDS
 
@@ -221,6 +221,46 @@ def test_trajectories_name_the_training_command_for_a_missing_checkpoint(tmp_pat
         with pytest.raises(SystemExit):
             trajectories.main([*bad, "--out", str(tmp_path)])
     assert not list(tmp_path.glob("*.png"))
+
+
+def test_trajectory_figure_marks_brakes_contacts_starts_and_goals(tmp_path, monkeypatch) -> None:
+    """Two robots driven head-on (the compare tests' planner): under min the brake stops them, without a safety
+    layer they collide. Each panel draws black triangles at the brakes and red crosses at the contacts, each with a
+    legend entry, dashed start circles, the goals and axes in metres."""
+    from matplotlib.patches import Circle
+
+    from evaluate.compare import read_scenarios
+    from evaluate.figures.common import plt
+    from tests.test_compare import HEAD_ON, install_head_on
+
+    config = WorldConfig(robots=2, obstacles=0)
+    scenarios = read_scenarios(install_head_on(tmp_path, monkeypatch, HEAD_ON), config.obstacle_radius)
+    recorded = {safety: trajectories.record_episodes("goalindex:GoalIndex", config, len(scenarios), EVAL_SEED,
+                                                     progress=False, safety=safety, scenarios=scenarios)[1]
+                for safety in ("min", "none")}
+    for safety, marked, unmarked in (("min", "braked", "contact"), ("none", "contact", "braked")):
+        for episode in recorded[safety]:
+            points = episode.brake_points() if marked == "braked" else episode.contact_points()
+            assert len(points) > 0, (safety, marked)  # the scene has them: the figure must show them
+            figure, ax = plt.subplots()
+            trajectories.draw_episode(ax, episode, config)
+            lines = {line.get_label(): line for line in ax.get_lines()}
+            marks = lines[marked]
+            assert (marks.get_marker(), marks.get_linestyle()) == (("v", "None") if marked == "braked" else
+                                                                   ("x", "None"))
+            assert marks.get_color() == ("k" if marked == "braked" else "tab:red")
+            np.testing.assert_allclose(np.column_stack(marks.get_data()), points)
+            assert unmarked not in lines  # no brake without the layer, no contact with it
+            legend = [text.get_text() for text in ax.get_legend().get_texts()]
+            assert {marked, "goal", "start"} <= set(legend) and unmarked not in legend
+            goals = np.asarray(episode.snapshots[-1]["goals"])[:, :2]
+            np.testing.assert_allclose(np.column_stack(lines["goal"].get_data()), goals)
+            starts = [p for p in ax.patches if isinstance(p, Circle) and p.get_linestyle() == "--"]
+            np.testing.assert_allclose([p.center for p in starts], episode.positions()[0])
+            assert all(p.radius == config.robot_radius for p in starts)
+            assert (ax.get_xlabel(), ax.get_ylabel()) == ("x (m)", "y (m)")
+            assert ax.get_xlim()[0] < -config.bound < config.bound < ax.get_xlim()[1]
+            plt.close(figure)
 
 
 # --- time to goal ------------------------------------------------------------------------------------

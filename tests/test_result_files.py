@@ -18,6 +18,7 @@ ROWS: dict[str, list[str]] = {
     "`compare/N{n}_K{k}_{dynamics}.json`": ["compare/N*_K*_*.json"],
     "`compare/reference_N{n}_K3_holonomic.json`, `compare/safety_{vo,min}_N{n}_K3_holonomic.json`":
         ["compare/reference_*.json", "compare/safety_*.json"],
+    "`compare/deviation_{setting}_N3_K3_holonomic.json`": ["compare/deviation_*_N3_K3_holonomic.json"],
     "`training/<run>/`": ["training/*/"],
 }
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from evaluate import results as res
-from evaluate.results.reference import VO_ONLY_LABEL, extra_runs
+from evaluate.results.reference import SAFETY_METHODS, VO_ONLY_LABEL, extra_runs
 from tests.test_results import record, report, skipped_rest, write
 
 
@@ -112,5 +112,91 @@ def test_extra_files_go_stale_when_a_checkpoint_is_shipped(tree: Path) -> None:
     assert extra_stale_reason(run, loaded, 500) == "skipped marl-rvo but a checkpoint is shipped now"
     data["provenance"] = {"checkpoints": {"marl-rvo": "old"}}
     write(path, data)
+    loaded = res.load_results(tree / "results", tree / "checkpoints")
+    assert extra_stale_reason(run, loaded, 500) == "checkpoint changed since the run: marl-rvo"
+
+
+def deviation_file(tree: Path, run, marl_rvo: dict, rvo: dict) -> Path:
+    """``run``'s file (an ``extra_runs`` deviation run) as ``evaluate.results --run`` writes it."""
+    data = report(3, 3, {"marl-rvo": marl_rvo, "rvo": rvo}, {"marl-rvo-assigned": "no checkpoint"})
+    data["config"].update(safety=run.safety, world_overrides=list(run.world))
+    data["provenance"] = {"command": run.command(tree / "results", 500, 1), "checkpoints": {}}
+    return write(run.path(tree / "results"), data)
+
+
+def deviation_runs() -> dict[str, object]:
+    return {r.prefix: r for r in extra_runs() if r.world}
+
+
+def test_deviation_runs_change_one_setting_of_the_default_world() -> None:
+    from envs.config import WorldConfig
+
+    runs = deviation_runs()
+    assert set(runs) == {"deviation_horizon_half", "deviation_horizon_double", "deviation_margin_zero",
+                         "deviation_margin_double"}
+    default = WorldConfig()
+    half = default.velocity_obstacle.time_horizon / 2
+    assert runs["deviation_horizon_half"].world == (f"velocity_obstacle.time_horizon={half!r}",)
+    assert runs["deviation_margin_double"].world == (f"collision_margin={2 * default.collision_margin!r}",)
+    assert runs["deviation_margin_zero"].world == ("collision_margin=0.0",)
+    for run in runs.values():
+        assert run.safety == "min" and set(run.methods) == set(SAFETY_METHODS) and run.key.name == "N3_K3_holonomic"
+        command = run.command(Path("results"), 500, 1)
+        assert f"--safety min --world {run.world[0]} " in command
+        assert command.endswith(f"{run.prefix}_N3_K3_holonomic.json")
+
+
+def test_safety_section_measures_the_horizon_and_the_margin(tree: Path) -> None:
+    runs = deviation_runs()
+    text = render(tree)
+    section = text.split("## The safety layer against the paper")[1].split("\n## ")[0]
+    assert section.count("Not measured yet") == 2  # horizon and margin, before their files exist
+    assert all(runs[p].command(tree / "results", 500, 2) in section for p in runs)  # the commands that make them
+    minimum = report(3, 3, {"rvo": braking(record(1.0, ttg=2.7), 0.0, 0.0, "min"),
+                            "marl-rvo": braking(record(0.9, ttg=3.4), 7.75, 0.02, "min")})
+    minimum["config"]["safety"] = "min"
+    write(tree / "results" / "compare" / "safety_min_N3_K3_holonomic.json", minimum)
+    deviation_file(tree, runs["deviation_horizon_half"], braking(record(0.8, ttg=3.6, collisions=3,
+                                                                        collision_episodes=2), 13.4, 0.03, "min"),
+                   braking(record(1.0, ttg=2.8), 0.0, 0.0, "min"))
+    deviation_file(tree, runs["deviation_margin_zero"], braking(record(0.92, ttg=3.3), 7.5, 0.02, "min"),
+                   braking(record(1.0, ttg=2.75), 0.0, 0.0, "min"))
+    loaded = res.load_results(tree / "results", tree / "checkpoints")
+    entry = loaded.configs[runs["deviation_horizon_half"].key]
+    assert entry.methods["marl-rvo"].path.name == "N3_K3_holonomic.json"  # deviation runs stay out of the main rows
+    assert entry.variants[("marl-rvo", "min")].path.name == "safety_min_N3_K3_holonomic.json"  # and of the variants
+    assert entry.deviations[("marl-rvo", ("velocity_obstacle.time_horizon=0.25",))].record["collisions"] == 3
+    section = render(tree).split("## The safety layer against the paper")[1].split("\n## ")[0]
+    assert "Not measured (no evaluation option changes it)" not in section
+    horizon = section.split("- Truncated velocity obstacles")[1].split("\n- ")[0]
+    assert "  | τ = 0.25 s (halved) | MARL+RVO | 80.0% [76.3, 83.3] | 3 in 2 episodes | 3.60 [3.60, 3.60] (n=400) | " \
+           "13.40 | `deviation_horizon_half_N3_K3_holonomic.json` |" in horizon
+    assert "  | τ = 0.50 s (default) | MARL+RVO | 90.0% [87.1, 92.3] | 0 in 0 episodes | 3.40 [3.40, 3.40] (n=450) | " \
+           "7.75 | `safety_min_N3_K3_holonomic.json` |" in horizon
+    assert "  | τ = 1.00 s (doubled) | RVO | not run | not run |" in horizon
+    assert "  | τ = 0.25 s (halved) | MARL+RVO, assignment-shaped reward (not the paper's) | not run |" in horizon
+    margin = section.split("- The collision margin")[1].split("\n- ")[0]
+    assert "  | δ = 0.000 m (zero) | RVO | 100.0% [99.2, 100.0] | 0 in 0 episodes | 2.75 [2.75, 2.75] (n=500) | 0.00 |" \
+        in margin
+    assert "  | δ = 0.010 m (default) | RVO |" in margin and "what counts as a collision" in margin
+    assert "walls are velocity obstacles too (half-planes). Not measured: no setting" in section
+    missing = section.split("Missing or stale safety files:")[1]
+    assert runs["deviation_horizon_double"].command(tree / "results", 500, 2) in missing
+    assert runs["deviation_horizon_half"].command(tree / "results", 500, 2) not in missing
+
+
+def test_deviation_files_go_stale(tree: Path) -> None:
+    from evaluate.results.reference import extra_stale_reason
+
+    run = deviation_runs()["deviation_margin_double"]
+    path = deviation_file(tree, run, braking(record(0.9, ttg=3.5), 9.9, 0.02, "min"), record(1.0, ttg=2.7))
+    loaded = res.load_results(tree / "results", tree / "checkpoints")
+    assert extra_stale_reason(run, loaded, 500) is None
+    data = json.loads(path.read_text())
+    write(path, {**data, "config": {**data["config"], "world_overrides": ["collision_margin=0.03"]}})
+    loaded = res.load_results(tree / "results", tree / "checkpoints")  # the default margin changed since
+    assert extra_stale_reason(run, loaded, 500) == "world settings collision_margin=0.03, not collision_margin=0.02"
+    write(path, {**data, "provenance": {"checkpoints": {"marl-rvo": "old"}}})
+    write(tree / "checkpoints" / "marl-rvo" / "N3_K3_holonomic" / "meta.json", {"files": {"model.pt": "new"}})
     loaded = res.load_results(tree / "results", tree / "checkpoints")
     assert extra_stale_reason(run, loaded, 500) == "checkpoint changed since the run: marl-rvo"

@@ -97,6 +97,8 @@ class ConfigResults:
     compare_file: Path | None = None
     # Methods run under a safety mode other than their own (``evaluate.compare --safety MODE``), by (method, mode).
     variants: dict[tuple[str, str], Measurement] = field(default_factory=dict)
+    # Methods run in a world with changed settings (``evaluate.compare --world KEY=VALUE``), by (method, settings).
+    deviations: dict[tuple[str, tuple[str, ...]], Measurement] = field(default_factory=dict)
 
 
 @dataclass
@@ -165,6 +167,9 @@ def load_report(path: Path) -> tuple[ConfigKey, dict[str, Any]]:
     for name in ("episodes", "seed"):
         _need(isinstance(config.get(name), int), path, f"'config.{name}' is not an integer")
     _need(isinstance(data.get("skipped", {}), dict), path, "'skipped' is not an object")
+    overrides = config.get("world_overrides", [])
+    _need(isinstance(overrides, list) and all(isinstance(o, str) for o in overrides), path,
+          "'config.world_overrides' is not a list of strings")
     for method, record in data["methods"].items():
         _need(isinstance(record, dict), path, f"'methods.{method}' is not an object")
         for name in REQUIRED:
@@ -202,12 +207,20 @@ def _named_key(stem: str) -> _NamedKey | None:
 def load_results(results_dir: Path, checkpoints_dir: Path) -> Results:
     """Every report under ``compare/`` and ``baselines/``. ``compare/<key>.json`` is a configuration's comparison
     file; other reports (``compare/reference_<key>.json``, ``baselines/*.json``) fill in methods it lacks; a
-    report run with ``--safety MODE`` (``compare/safety_<mode>_<key>.json``) goes to ``variants`` only."""
+    report run with ``--world`` settings (``compare/deviation_<setting>_<key>.json``) goes to ``deviations`` only,
+    one run with ``--safety MODE`` (``compare/safety_<mode>_<key>.json``) to ``variants`` only."""
     configs: dict[ConfigKey, ConfigResults] = {}
     for folder in ("compare", "baselines"):
         for path in sorted((results_dir / folder).glob("*.json")):
             key, data = load_report(path)
             entry = configs.setdefault(key, ConfigResults(key))
+            overrides = tuple(data["config"].get("world_overrides", []))
+            if overrides:
+                entry.files.append((path, data))
+                for method, record in data["methods"].items():
+                    entry.deviations.setdefault((method, overrides), Measurement(
+                        method, record, path, data["config"]["episodes"], data["config"]["seed"]))
+                continue
             safety = data["config"].get("safety")
             if safety is not None:
                 entry.files.append((path, data))
@@ -303,12 +316,15 @@ def checkpoints_stale_reason(current: dict[str, str], data: dict[str, Any]) -> s
 
 
 def compare_command(key: ConfigKey, path: Path, episodes: int = EPISODES, workers: int = WORKERS,
-                    methods: Iterable[str] | None = None, seed: int | None = None, safety: str | None = None) -> str:
+                    methods: Iterable[str] | None = None, seed: int | None = None, safety: str | None = None,
+                    world: Iterable[str] = ()) -> str:
+    """The ``python -m evaluate.compare`` command that writes ``path`` (``world``: its ``--world`` settings)."""
     parts = ["python -m evaluate.compare"]
     if methods is not None:
         parts.append(f"--methods {','.join(methods)}")
     if safety is not None:
         parts.append(f"--safety {safety}")
+    parts += [f"--world {shlex.quote(assignment)}" for assignment in world]
     parts.append(f"--robots {key.robots} --obstacles {key.obstacles} --dynamics {key.dynamics} --episodes {episodes}")
     if seed is not None:
         parts.append(f"--seed {seed}")
@@ -324,7 +340,7 @@ def report_command(path: Path, data: dict[str, Any]) -> str:
     w = c["world"]
     methods = c.get("methods") or list(data["methods"])
     return compare_command(ConfigKey.of(w), path, c["episodes"],
-                           c.get("workers", WORKERS), methods, c["seed"], c.get("safety"))
+                           c.get("workers", WORKERS), methods, c["seed"], c.get("safety"), c.get("world_overrides", []))
 
 
 def bench_command(results_dir: Path) -> str:

@@ -24,7 +24,8 @@ NOTES = Path("docs/results_notes.md")
 def run_comparisons(results: Results, configs: list[ConfigKey], episodes: int, workers: int, force: bool,
                     progress: bool) -> list[Path]:
     """Run (through ``evaluate.compare.compare``) every configuration whose file is missing or stale, then the
-    extra files of those configurations (reference rows and safety variants, ``evaluate/results/reference.py``)."""
+    extra files of those configurations (reference rows, safety variants and the safety layer's settings changed with
+    ``--world``, ``evaluate/results/reference.py``)."""
     from envs.config import WorldConfig
     from evaluate import compare as compare_module
     from evaluate.results.reference import extra_runs, extra_stale_reason
@@ -55,9 +56,11 @@ def run_comparisons(results: Results, configs: list[ConfigKey], episodes: int, w
             print(f"{path.stem}: current ({show(path)})")
             continue
         print(f"{path.stem}: running ({reason or 'forced'})", flush=True)
-        world = WorldConfig(robots=run.key.robots, obstacles=run.key.obstacles, dynamics=run.key.dynamics)
-        report = compare_module.compare(list(run.methods), world, episodes, EVAL_SEED, workers, progress=progress,
-                                        **({} if run.safety is None else {"safety": run.safety}))
+        world = compare_module.apply_world_overrides(
+            WorldConfig(robots=run.key.robots, obstacles=run.key.obstacles, dynamics=run.key.dynamics), run.world)
+        report = compare_module.with_world_overrides(compare_module.compare(
+            list(run.methods), world, episodes, EVAL_SEED, workers, progress=progress,
+            **({} if run.safety is None else {"safety": run.safety})), run.world)
         report["provenance"] = {"command": run.command(results.results_dir, episodes, workers),
                                 "machine": machine_info(),
                                 "checkpoints": {m: h for m, h in checkpoint_hashes(results.checkpoints_dir,

@@ -11,11 +11,17 @@ Extra files (``RESULTS/compare/``, each a ``python -m evaluate.compare`` report,
   ``--safety min`` (with the fallback; the learned methods' own mode). They give Table I's "MARL+RVO, the
   paper's VO layer only" rows and the measured effect of the brake. Nothing here is hard-coded: a retrained MARL+RVO changes its
   checkpoint hash, which marks these files stale.
+- ``deviation_{setting}_N3_K3_holonomic.json``: the same methods under ``--safety min`` in a world with one
+  setting of the safety layer changed (``--world KEY=VALUE``, ``DEVIATIONS``): the VO time horizon halved and
+  doubled, the collision margin 0 and doubled. With ``safety_min_N3_K3_holonomic.json`` (the default setting)
+  they give the measured effect of those deviations from the paper; they go stale like the safety files, and when
+  the setting they record is no longer the one ``DEVIATIONS`` asks for (a changed default).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import reduce
 from pathlib import Path
 
 from evaluate.results.claims import MIN_SUCCESSES, PAPER_COLLISIONS, PAPER_OBSTACLES
@@ -29,22 +35,66 @@ VARIANTS = tuple(m for m in REFERENCE_METHODS if METHODS[m].compare == "request"
 VO_ONLY = "vo"  # the paper's layer alone (evaluate.compare --safety vo)
 VO_ONLY_LABEL = "MARL+RVO, the paper's VO layer only"
 SAFETY_METHODS = tuple(m.name for m in METHODS.values() if m.safety_runs)  # the --safety vo / min runs
+DEVIATION_METHODS = SAFETY_METHODS  # every --safety run is of the same methods (RVO, MARL+RVO and its ablation)
+DEVIATION_KEY = ConfigKey(3, PAPER_OBSTACLES, "holonomic")
+DEVIATION_SAFETY = "min"  # the learned methods' own mode; its default-setting run is safety_min_<key>.json
+# the settings DEVIATIONS changes: their symbol, unit and decimals in RESULTS.md
+SETTINGS = {"velocity_obstacle.time_horizon": ("τ", "s", 2), "collision_margin": ("δ", "m", 3)}
+
+
+@dataclass(frozen=True)
+class Deviation:
+    """One setting of the safety layer evaluated at ``factor`` times its default (``evaluate.compare --world``)."""
+
+    name: str  # the file: deviation_<name>_<key>.json
+    key: str  # dotted key into WorldConfig (one of SETTINGS)
+    factor: float
+    label: str  # the value against the default, in words
+
+    @property
+    def default(self) -> float:
+        from envs.config import WorldConfig
+
+        return float(reduce(getattr, self.key.split("."), WorldConfig()))
+
+    @property
+    def value(self) -> float:
+        return self.factor * self.default
+
+    @property
+    def assignment(self) -> str:
+        """The ``--world`` setting, ``KEY=VALUE``."""
+        return f"{self.key}={self.value!r}"
+
+    def text(self) -> str:
+        """The setting in RESULTS.md, e.g. ``τ = 0.25 s (halved)``."""
+        symbol, unit, digits = SETTINGS[self.key]
+        return f"{symbol} = {fmt(self.value, digits)} {unit} ({self.label})"
+
+
+DEVIATIONS = (Deviation("horizon_half", "velocity_obstacle.time_horizon", 0.5, "halved"),
+              Deviation("horizon_double", "velocity_obstacle.time_horizon", 2.0, "doubled"),
+              Deviation("margin_zero", "collision_margin", 0.0, "zero"),
+              Deviation("margin_double", "collision_margin", 2.0, "doubled"))
 
 
 @dataclass(frozen=True)
 class ExtraRun:
-    """One extra comparison file: ``methods`` on ``key`` (under ``safety`` for every method, if given)."""
+    """One extra comparison file: ``methods`` on ``key`` (under ``safety`` for every method, if given; in a world
+    with the ``--world`` settings ``world``)."""
 
     prefix: str
     key: ConfigKey
     methods: tuple[str, ...]
     safety: str | None = None
+    world: tuple[str, ...] = ()
 
     def path(self, results_dir: Path) -> Path:
         return results_dir / "compare" / f"{self.prefix}_{self.key.name}.json"
 
     def command(self, results_dir: Path, episodes: int, workers: int) -> str:
-        return compare_command(self.key, self.path(results_dir), episodes, workers, self.methods, safety=self.safety)
+        return compare_command(self.key, self.path(results_dir), episodes, workers, self.methods, safety=self.safety,
+                               world=self.world)
 
 
 def extra_runs() -> tuple[ExtraRun, ...]:
@@ -58,6 +108,8 @@ def extra_runs() -> tuple[ExtraRun, ...]:
         if VO_ONLY in SAFETY_MODES:
             runs.append(ExtraRun(f"safety_{VO_ONLY}", key, SAFETY_METHODS, VO_ONLY))
         runs.append(ExtraRun("safety_min", key, SAFETY_METHODS, "min"))
+    runs += [ExtraRun(f"deviation_{d.name}", DEVIATION_KEY, DEVIATION_METHODS, DEVIATION_SAFETY, (d.assignment,))
+             for d in DEVIATIONS]
     return tuple(runs)
 
 
@@ -70,6 +122,9 @@ def extra_stale_reason(run: ExtraRun, results: Results, episodes: int) -> str | 
         return "missing"
     if data["config"]["episodes"] != episodes:
         return f"{data['config']['episodes']} episodes, not {episodes}"
+    recorded = tuple(data["config"].get("world_overrides", []))
+    if recorded != run.world:
+        return f"world settings {' '.join(recorded) or 'none'}, not {' '.join(run.world) or 'none'}"
     absent = [m for m in run.methods if m not in data["methods"] and m not in data.get("skipped", {})]
     if absent:
         return f"methods not run: {', '.join(absent)}"
@@ -190,9 +245,35 @@ def _variant(entry: ConfigResults | None, method: str, mode: str) -> Measurement
     return None
 
 
+def deviation_lines(results: Results, key: str) -> list[str]:
+    """The measured effect of the world setting ``key`` (one of ``SETTINGS``): a table, indented to sit in the
+    deviations list, of every ``DEVIATIONS`` value of it next to the default (``--safety min`` runs at
+    ``DEVIATION_KEY``), or a note that it is not measured yet."""
+    entry = results.configs.get(DEVIATION_KEY)
+    default = Deviation("default", key, 1.0, "default")  # its rows: the --safety min runs
+    rows, measured = [], False
+    for setting in sorted([*(d for d in DEVIATIONS if d.key == key), default], key=lambda d: d.factor):
+        for method in DEVIATION_METHODS:
+            if setting is default:
+                m = _variant(entry, method, DEVIATION_SAFETY)
+            else:
+                m = entry.deviations.get((method, (setting.assignment,))) if entry else None
+                measured |= m is not None
+            cells = ["not run"] * 5 if m is None else [
+                success_cell(m), f"{m.record['collisions']} in {m.record['collision_episodes']} episodes", time_cell(m),
+                brakes_cells(m)[0], f"`{m.path.name}`"]
+            rows.append([setting.text(), name(method), *cells])
+    if not measured:
+        return ["  Not measured yet (the commands that measure it are listed at the end of this section)."]
+    header = ["setting", "method", "success [95% CI]", "collisions", "time to goal mean [95% CI] (s)",
+              "brakes / episode", "file"]
+    return ["", *(f"  {line}" for line in table(header, rows)), ""]
+
+
 def section_safety(results: Results, episodes: int, workers: int = 2) -> list[str]:
     """The safety layer's deviations from the paper, with the measured effect of each where it can be measured."""
-    worlds = [d["config"]["world"] for e in results.configs.values() for _, d in e.files]
+    worlds = [d["config"]["world"] for e in results.configs.values() for _, d in e.files
+              if not d["config"].get("world_overrides")]  # the default world, not a --world run's
     vo = (worlds[0].get("velocity_obstacle") or {}) if worlds else {}
     margin = worlds[0].get("collision_margin") if worlds else None
     trained: dict[str, set[str]] = {}  # method -> sharpness values of its checkpoints trained with the sigmoid
@@ -203,14 +284,25 @@ def section_safety(results: Results, episodes: int, workers: int = 2) -> list[st
             trained.setdefault(r["method"], set()).add(fmt(float(c), 0))
     sharpness = [f"{', '.join(sorted(values, key=float))} ({name(m)})" for m, values in
                  ((m, trained[m]) for m in ordered(trained))]
+    where = (f"N = {DEVIATION_KEY.robots}, K = {DEVIATION_KEY.obstacles}, {DEVIATION_KEY.dynamics}, "
+             f"the methods of the brake's table below under the {DEVIATION_SAFETY} safety, "
+             f"`evaluate.compare --safety {DEVIATION_SAFETY} --world KEY=VALUE`; the default rows are the "
+             f"`--safety {DEVIATION_SAFETY}` runs")
     lines = ["## The safety layer against the paper", "",
              "The paper's layer projects each robot's velocity out of the velocity obstacles of its neighbours "
              "(sigmoid projection in training, min projection at inference). Ours differs as follows.", "",
-             f"- Truncated velocity obstacles with a time horizon of {fmt(vo.get('time_horizon'))} s: only "
-             "collisions within the horizon are excluded. Not measured (no evaluation option changes it).",
+             f"- Truncated velocity obstacles with a time horizon of τ = {fmt(vo.get('time_horizon'))} s: only "
+             f"collisions within the horizon are excluded. Measured with τ halved and doubled ({where}; the "
+             "episodes are the same for every τ):",
+             *deviation_lines(results, "velocity_obstacle.time_horizon"),
              f"- The collision margin δ = {fmt(margin, 3)} m is added to every radius of the velocity obstacles. "
-             "Not measured.",
-             "- The workspace walls are velocity obstacles too (half-planes). Not measured.",
+             "δ is also the world's collision test (a gap below δ counts as a collision), the brake's threshold, "
+             "the spacing of the sampled starts, goals and obstacles and part of RVO's ORCA radius: changing it "
+             "changes all of these together, and so the sampled episodes and what counts as a collision. Measured "
+             f"with δ = 0 and δ doubled ({where}):",
+             *deviation_lines(results, "collision_margin"),
+             "- The workspace walls are velocity obstacles too (half-planes). Not measured: no setting of the world "
+             "or of `envs/velocity_obstacle/` turns them off.",
              "- A braking fallback, which the paper does not have: after the projection the joint motion is checked "
              "exactly and every robot of a pair that would come closer than δ is stopped. Its effect is measured "
              "below (collisions with the paper's layer alone, `--safety vo`, against ours, `--safety min`); how "
@@ -239,7 +331,8 @@ def section_safety(results: Results, episodes: int, workers: int = 2) -> list[st
                         "episodes"], rows)
     else:
         lines.append("The brake's effect is not measured yet.")
-    missing = [r for r in extra_runs() if r.prefix.startswith("safety_") and extra_stale_reason(r, results, episodes)]
+    missing = [r for r in extra_runs() if r.prefix.startswith(("safety_", "deviation_"))
+               and extra_stale_reason(r, results, episodes)]
     if missing:
         lines += ["", "Missing or stale safety files:", ""]
         lines += [f"- `{r.command(results.results_dir, episodes, workers)}` "
