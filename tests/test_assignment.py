@@ -49,6 +49,7 @@ def assert_injective(assignment: np.ndarray, n_robots: int, n_goals: int) -> Non
 
 
 @pytest.mark.parametrize("with_ties", [False, True])
+@pytest.mark.slow
 def test_min_sum_matches_brute_force(with_ties: bool) -> None:
     rng = np.random.default_rng(1)
     for _ in range(300):
@@ -78,6 +79,7 @@ def test_min_sum_squared_matches_brute_force() -> None:
 
 
 @pytest.mark.parametrize("with_ties", [False, True])
+@pytest.mark.slow
 def test_bottleneck_is_lexicographic_optimum(with_ties: bool) -> None:
     rng = np.random.default_rng(3)
     for _ in range(400):

@@ -10,6 +10,7 @@ from envs.config import SAFETY_MODES
 from evaluate.bench import main
 
 
+@pytest.mark.slow
 def test_bench_json_shape(tmp_path) -> None:
     path = tmp_path / "bench.json"
     main(["--seconds", "0.02", "--only", "single_env,safety_us_per_robot_step", "--json", str(path)])

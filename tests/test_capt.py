@@ -30,6 +30,7 @@ def min_pairwise_separation(trajectories: tuple) -> float:
     return min(min_separation(a, b).distance for a, b in itertools.combinations(trajectories, 2))
 
 
+@pytest.mark.slow
 def test_separated_scenes_keep_two_radii_apart() -> None:
     rng = np.random.default_rng(0)
     for trial in range(200):

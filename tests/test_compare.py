@@ -48,6 +48,7 @@ class GoalIndex(Policy):
 '''
 
 
+@pytest.mark.slow
 def test_json_shape_and_worker_invariance(tmp_path) -> None:
     reports = []
     for workers in (1, 2):
@@ -176,6 +177,7 @@ def test_scenario_file_errors(tmp_path: Path, capsys: pytest.CaptureFixture) -> 
         assert message in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_checkpoint_and_run_folder_evaluate_a_users_model(tmp_path: Path) -> None:
     method, shipped = shipped_checkpoint()
     run = tmp_path / "runs" / "mine"
@@ -227,6 +229,7 @@ def test_bad_requests_fail_before_any_evaluation(tmp_path: Path, capsys: pytest.
         assert len([line for line in err.splitlines() if line.startswith("python -m evaluate.compare: error")]) == 1
 
 
+@pytest.mark.slow
 def test_crowded_request_names_its_first_unplaceable_episode(capsys: pytest.CaptureFixture,
                                                               monkeypatch: pytest.MonkeyPatch) -> None:
     """At K=15 episodes 0-6 can be placed and episode 7 (seed 10007) cannot: every requested episode is sampled
@@ -275,6 +278,7 @@ class SlowFirstStep(Policy):
 '''
 
 
+@pytest.mark.slow
 def test_warm_up_episode_is_not_timed(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """Each worker's first act call sleeps 1 s; had it been timed, 2 episodes of 5 steps would report at least
     100 ms per step. The untimed warm-up episode takes it: the step time stays under 50 ms."""

@@ -51,6 +51,7 @@ def write_run(root: Path, name: str, method: str, seed: int, val: list[tuple[int
     return folder
 
 
+@pytest.mark.slow
 def test_velocity_obstacle_figures(tmp_path) -> None:
     for path in velocity_obstacle.main(["--out", str(tmp_path)]):
         image = cv2.imread(str(path))
@@ -70,6 +71,7 @@ def test_mean_std_interpolates_on_the_union_of_steps() -> None:
         mean_std([(np.array([1]), np.array([np.nan]))])
 
 
+@pytest.mark.slow
 def test_training_curves_group_runs_and_average_seeds(tmp_path) -> None:
     runs = tmp_path / "runs"
     runs.mkdir()
@@ -133,6 +135,7 @@ def test_training_figures_refuse_bad_runs(tmp_path, capsys) -> None:
 
 
 # --- training time -----------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_training_time_to_ninety_percent_of_best(tmp_path) -> None:
     runs = tmp_path / "runs"
     runs.mkdir()
@@ -181,6 +184,7 @@ def test_warm_started_runs_count_their_parents_wall_time(tmp_path) -> None:
 
 
 # --- trajectories ------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_trajectories_record_the_evaluation_episodes(tmp_path) -> None:
     config = WorldConfig(robots=3, obstacles=2)
     result, episodes = trajectories.record("rvo", config, episodes=2, seed=123, progress=False)
@@ -278,6 +282,7 @@ def record(success: list[bool], times: list[float | None]) -> dict:
             "per_episode": {"success": success, "time_to_goal_s": times, "collisions": [0] * len(success)}}
 
 
+@pytest.mark.slow
 def test_time_to_goal_boxes_are_over_successful_episodes(tmp_path, capsys) -> None:
     marl = record([True, False, True, False], [2.0, 5.0, 4.0, None])  # episode 1 covered the goals but collided
     np.testing.assert_array_equal(time_to_goal.success_times(marl), [2.0, 4.0])
@@ -303,6 +308,7 @@ def test_time_to_goal_boxes_are_over_successful_episodes(tmp_path, capsys) -> No
         assert message in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_time_to_goal_runs_compare_when_given_no_inputs(tmp_path) -> None:
     out = tmp_path / "out"
     paths = time_to_goal.main(["--methods", "rvo,capt", "--obstacles", "0,2", "--robots", "2", "--episodes", "2",

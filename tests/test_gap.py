@@ -231,6 +231,7 @@ def test_precedence_constraints_from_paths() -> None:
     assert before.tolist() == [[False, False], [True, False]]
 
 
+@pytest.mark.slow
 def test_least_start_offset_is_minimal() -> None:
     # Crossing paths that meet at the origin at the same time: the follower has to wait.
     leader = PiecewiseLinearTrajectory(np.array([[-0.6, 0.0], [0.6, 0.0]]), 0.5)
@@ -332,6 +333,7 @@ def test_malformed_input_raises() -> None:
 # --- random scenes ------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_random_scenes_lattice_are_collision_free() -> None:
     rng = np.random.default_rng(2024)
     failures = []
@@ -347,6 +349,7 @@ def test_random_scenes_lattice_are_collision_free() -> None:
 
 
 @pytest.mark.parametrize("planner, scenes, time_limit", [("rrtconnect", 25, 0.5), ("prmstar", 3, 0.02)])
+@pytest.mark.slow
 def test_random_scenes_ompl_are_collision_free(planner: str, scenes: int, time_limit: float) -> None:
     rng = np.random.default_rng(7)
     config = GapConfig(backend="ompl", ompl_planner=planner, ompl_time_limit=time_limit)

@@ -36,6 +36,7 @@ def test_holonomic_episodes_are_collision_free_and_succeed() -> None:
     assert outcome["success"].all()
 
 
+@pytest.mark.slow
 def test_crowded_and_ompl_episodes_are_collision_free() -> None:
     world = make_world(12, seed=12, robots=8, obstacles=4)
     outcome = run_episodes(world, make_policy("gap"), np.arange(12))

@@ -53,6 +53,7 @@ def test_torch_range_admits_the_cpu_build_and_excludes_3() -> None:
     assert torch.specifier.contains("2.13.0") and not torch.specifier.contains("3.0.0")
 
 
+@pytest.mark.slow
 def test_pip_check_is_clean() -> None:
     result = subprocess.run([sys.executable, "-m", "pip", "check"], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stdout + result.stderr

@@ -38,6 +38,7 @@ def small_agent(share: bool = False, **changes) -> MADDPG:
 
 
 @pytest.mark.parametrize("share", [False, True])
+@pytest.mark.slow
 def test_critic_updates_lower_the_bellman_error_on_a_fixed_batch(share: bool) -> None:
     agent = small_agent(share)
     batch = random_batch()
@@ -382,6 +383,7 @@ def test_each_maddpg_recipe_trains_through_the_cli(method: str, tmp_path) -> Non
     assert (method in ("marl", "marl-assigned")) == (config["train_safety"] == "none")
 
 
+@pytest.mark.slow
 def test_warm_start_loads_a_smaller_teams_checkpoint_and_records_the_chain(tmp_path) -> None:
     import json
 
@@ -430,6 +432,7 @@ def test_cppo_trains_on_the_same_world_and_team_reward_as_marl_rvo() -> None:
     assert not np.allclose(rewards, result.rewards, atol=1e-3)  # the signal is really there
 
 
+@pytest.mark.slow
 def test_an_explicit_set_network_checkpoint_runs_at_other_team_sizes(tmp_path) -> None:
     from toolkit import train
     from toolkit.checkpoint import CheckpointError

@@ -64,6 +64,7 @@ def test_oracle_is_collision_free_and_faster_than_rvo_on_shared_successes() -> N
 
 
 @pytest.mark.parametrize("robots, obstacles", [(3, 3), (5, 4)])
+@pytest.mark.slow
 def test_double_integrator_episodes_are_collision_free_and_cover_the_goals(robots: int, obstacles: int) -> None:
     config = WorldConfig(robots=robots, obstacles=obstacles, dynamics="double_integrator")
     result = evaluate(OraclePolicy(), config, episodes=24)
@@ -88,6 +89,7 @@ def test_double_integrator_episodes_are_collision_free_and_cover_the_goals(robot
     assert sum(a.collisions for a in audits) == 0 and done.mean() >= 0.8
 
 
+@pytest.mark.slow
 def test_rvo_keep_is_rvo_with_the_papers_duplicate_rule() -> None:
     config = WorldConfig(robots=3, obstacles=3)
     keep = evaluate(RVOKeepPolicy(), config, episodes=20)

@@ -146,6 +146,7 @@ def polygon_lp(lines: OrcaLines, radius: float, hard: int, outer: bool) -> float
     return float(result.x[2]) if result.status == 0 else None
 
 
+@pytest.mark.slow
 def test_feasible_program_is_the_nearest_feasible_velocity() -> None:
     from scipy.optimize import minimize
 
@@ -173,6 +174,7 @@ def test_feasible_program_is_the_nearest_feasible_velocity() -> None:
     assert checked > 15
 
 
+@pytest.mark.slow
 def test_fallback_minimises_the_largest_agent_violation_and_keeps_hard_lines() -> None:
     rng = np.random.default_rng(2)
     checked = 0

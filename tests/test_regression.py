@@ -16,18 +16,22 @@ order per instruction set). Measured spread (``/proc/cpuinfo`` Intel Xeon, 2 cor
 1 or 8 float32 ulps in random directions (what another CPU's kernels do), 500 evaluation episodes each of
 MARL+RVO K = 2, 3, 4, MARL K = 3 and C-PPO K = 3, two perturbation seeds each: 0 to 3 of 500 episodes change,
 each by 1 to 20 steps (one of them exactly the 28.0 s vs 26.0 s of episode 398, N = 3, K = 4, seen on another
-CPU model), no success or collision changed; on the 100 pinned episodes of all 15 checkpoints, 5 perturbation
-seeds, nothing changed. Hence: collisions exact (the safety layer's guarantee does not depend on the
-actions), successes within ``SUCCESS_TOLERANCE`` = 1 episode and total steps within ``STEPS_TOLERANCE`` =
-50 steps (2.5 times the largest single-episode change measured) of the pins; a real change of behaviour moves
-many episodes and far more steps.
+CPU model), no success or collision changed; on the 100 pinned episodes of the 15 checkpoints shipped then,
+5 perturbation seeds, nothing changed. Hence: collisions exact (under the min projection the safety layer's
+guarantee does not depend on the actions; MARL's collisions come from its policy, and the perturbed runs did
+not move them either), successes within ``SUCCESS_TOLERANCE`` = 1 episode and total steps within
+``STEPS_TOLERANCE`` = 50 steps (2.5 times the largest single-episode change measured) of the pins; a real
+change of behaviour moves many episodes and far more steps. ``test_pins_hold_when_inference_differs_in_the_last_bits``
+keeps this measured: one checkpoint of each learner and safety mode, 1 and 8 ulps, against the same pins.
 """
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from envs.config import WorldConfig
+from envs.policy import Policy
 from toolkit.evaluation import evaluate
 from toolkit.policy import make_policy
 
@@ -87,11 +91,50 @@ def learned_outcome(method: str, robots: int, obstacles: int, dynamics: str) -> 
 
 
 @pytest.mark.parametrize("method,robots,obstacles,dynamics", sorted(LEARNED_PINNED))
+@pytest.mark.slow
 def test_shipped_checkpoint_collisions_and_outcomes_are_pinned(method: str, robots: int, obstacles: int,
                                                                dynamics: str) -> None:
     outcome = learned_outcome(method, robots, obstacles, dynamics)
     if method in SAFE_AT_INFERENCE:
         assert outcome[0] == 0, f"{method} collided: the safety layer failed"
+    assert_pinned(outcome, LEARNED_PINNED[(method, robots, obstacles, dynamics)])
+
+
+class PerturbedPolicy(Policy):
+    """A shipped policy whose actions are moved by ``ulps`` float32 ulps in random directions: what another
+    CPU model's kernels do to policy inference (the cross-CPU spread the tolerances are sized to)."""
+
+    def __init__(self, inner: Policy, ulps: int, seed: int) -> None:
+        super().__init__()
+        self.inner, self.ulps, self.rng = inner, ulps, np.random.default_rng(seed)
+        self.safety = inner.safety  # type: ignore[misc]
+
+    def reset(self, world, seeds: np.ndarray) -> None:
+        self.inner.reset(world, seeds)
+        self.planning_time_s = self.inner.planning_time_s
+
+    def act(self, world) -> np.ndarray:
+        actions = np.asarray(self.inner.act(world), dtype=np.float32)
+        direction = np.where(self.rng.random(actions.shape) < 0.5, -np.inf, np.inf).astype(np.float32)
+        for _ in range(self.ulps):
+            actions = np.nextafter(actions, direction)
+        return np.clip(actions, -1.0, 1.0).astype(np.float64)
+
+
+# one checkpoint of each learner and safety mode: MARL+RVO and C-PPO (min projection), MARL (no safety layer)
+PERTURBED = [("marl-rvo", 3, 3, "holonomic"), ("cppo", 3, 3, "holonomic"), ("marl", 3, 3, "holonomic")]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("ulps", [1, 8])
+@pytest.mark.parametrize("method,robots,obstacles,dynamics", PERTURBED)
+def test_pins_hold_when_inference_differs_in_the_last_bits(method: str, robots: int, obstacles: int,
+                                                          dynamics: str, ulps: int) -> None:
+    """The tolerances cover another CPU's float rounding: perturbed actions keep every pin, collisions exact
+    (MARL's too: its collisions come from its policy, not from rounding)."""
+    config = WorldConfig(robots=robots, obstacles=obstacles, dynamics=dynamics)
+    result = evaluate(PerturbedPolicy(make_policy(method), ulps, seed=ulps), config, episodes=LEARNED_EPISODES)
+    outcome = int(result.collisions.sum()), int(result.success.sum()), int(result.steps.sum())
     assert_pinned(outcome, LEARNED_PINNED[(method, robots, obstacles, dynamics)])
 
 

@@ -77,6 +77,7 @@ def test_unicycle_episodes_are_collision_free_and_succeed() -> None:
     assert outcome["success"].mean() >= 0.95
 
 
+@pytest.mark.slow
 def test_double_integrator_episodes_are_collision_free_and_succeed() -> None:
     for robots, obstacles in ((3, 3), (8, 4)):
         world = make_world(32, seed=5, robots=robots, obstacles=obstacles, dynamics="double_integrator")

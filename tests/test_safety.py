@@ -85,6 +85,7 @@ def test_adversarial_actions_never_collide(dynamics: str, safety: str) -> None:
     assert audited == 0 and counted == 0
 
 
+@pytest.mark.slow
 def test_vo_mode_is_the_min_projection_without_the_fallback() -> None:
     """``vo``: the paper's layer alone. Same projection as ``min``, never a brake, and not collision-free."""
     from envs.safety import SafetyLayer
@@ -107,6 +108,7 @@ def test_vo_mode_is_the_min_projection_without_the_fallback() -> None:
     assert audited > 0 and counted > 0  # the projection alone does not keep the promise; the fallback does
 
 
+@pytest.mark.slow
 def test_world_collision_count_agrees_with_fcl_without_safety() -> None:
     config = WorldConfig(robots=5, obstacles=4, safety="none")
     world = World(config, num_envs=50, seed=1)
@@ -213,6 +215,7 @@ def robot_gaps(world: World) -> np.ndarray:
 
 
 @pytest.mark.parametrize("dynamics", sorted(DYNAMICS))
+@pytest.mark.slow
 def test_packed_scene_ramming_counts_no_collision_and_freezes_no_pair(dynamics: str) -> None:
     world = packed_world(dynamics)
     assert robot_gaps(world).min() < 0  # rounding put some pairs a hair inside the contact distance

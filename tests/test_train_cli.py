@@ -45,6 +45,7 @@ def evaluations(out: Path) -> list[dict[str, str]]:
 
 
 @pytest.mark.parametrize("method", ["marl", "marl-rvo", "cppo"])
+@pytest.mark.slow
 def test_short_training_run_writes_a_checkpoint_that_loads_and_acts(method: str, tmp_path: Path) -> None:
     out = tmp_path / method
     steps = 256 if method == "cppo" else 320  # PPO collects whole rollouts of 16 x 8 transitions
@@ -81,6 +82,7 @@ def test_short_training_run_writes_a_checkpoint_that_loads_and_acts(method: str,
 
 
 @pytest.mark.parametrize("method", ["marl-rvo", "cppo"])
+@pytest.mark.slow
 def test_double_integrator_run_trains_and_its_checkpoint_is_collision_free_under_min(method: str,
                                                                                      tmp_path: Path) -> None:
     out = tmp_path / method
@@ -139,6 +141,7 @@ def test_resume_of_cppo_continues_the_step_counter(tmp_path: Path) -> None:
     assert load_checkpoint(out / "latest").meta["steps"] == 256
 
 
+@pytest.mark.slow
 def test_ctrl_c_saves_the_latest_checkpoint_and_exits_cleanly(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from toolkit.maddpg import MADDPGTrainer
 
@@ -175,6 +178,7 @@ def test_sigint_in_a_subprocess_saves_and_exits_with_130(tmp_path: Path) -> None
     assert load_checkpoint(out / "latest").meta["steps"] > 0
 
 
+@pytest.mark.slow
 def test_checkpoint_round_trip_and_clear_errors(tmp_path: Path) -> None:
     out = tmp_path / "run"
     run("marl-rvo", out, 160)
@@ -376,6 +380,7 @@ def _episodes_seen_by_the_world(world: World) -> list[dict[str, float]]:
 
 
 @pytest.mark.parametrize("method", ["marl", "cppo"])
+@pytest.mark.slow
 def test_both_learners_log_the_same_episode_statistics(method: str) -> None:
     """Both learners' ``finished`` episodes (return, length, success, collisions) agree with the world's own step
     results, with success meaning "every goal covered and no collision in the episode"."""
@@ -412,6 +417,7 @@ def test_cppo_honours_timesteps_and_its_progress_bar_keeps_its_total(tmp_path: P
     assert bars[0] == (160, 160)
 
 
+@pytest.mark.slow
 def test_a_second_ctrl_c_during_a_save_waits_for_the_checkpoint(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """Ctrl-C while the files are written (a replay buffer takes seconds) must not leave model.pt of one save
     beside meta.json of another: the signal is held until meta.json is written, then raised once."""

@@ -44,6 +44,7 @@ def test_sampled_scenarios_keep_clearances(robots: int, obstacles: int) -> None:
     assert (np.linalg.norm(s[:, :, None] - g[:, None], axis=-1) >= config.contact_distance).all()
 
 
+@pytest.mark.slow
 def test_sampled_goals_are_reachable_on_a_fine_grid() -> None:
     from scipy import ndimage
 
