@@ -87,12 +87,14 @@ def build_parser() -> argparse.ArgumentParser:
                                      description="Render one evaluation episode of any method to a video or to "
                                                  "PNG frames, offscreen.")
     parser.add_argument("--method", required=True, help="Method to watch: a registered name, an entry-point name or "
-                        "a user Policy class as module:Class. Required.")
+                        "a user Policy class as module:Class. Default: none, it must be given.")
     parser.add_argument("--episode", type=int, default=0, help="Episode index, as in evaluate.compare (scenario seed "
                         "seed + episode). Default: 0.")
     output = parser.add_mutually_exclusive_group(required=True)
-    output.add_argument("--mp4", type=Path, help="Write the episode as an MP4 video to this file. Default: none.")
-    output.add_argument("--png", type=Path, help="Write one PNG per step into this folder. Default: none.")
+    output.add_argument("--mp4", type=Path, help="Write the episode as an MP4 video to this file; give "
+                        "this or --png. Default: none.")
+    output.add_argument("--png", type=Path, help="Write one PNG per step into this folder; give this or "
+                        "--mp4. Default: none.")
     parser.add_argument("--robots", type=int, default=None, help="Robots per episode. Default: 3, or the "
                         "checkpoint's or scenario file's number.")
     parser.add_argument("--obstacles", type=int, default=None, help="Obstacles per episode. Default: 3, or the "

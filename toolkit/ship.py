@@ -169,12 +169,23 @@ def ship(run: Path, dest: Path | None = None, force: bool = False, say: Callable
     return dest
 
 
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m toolkit.ship",
+        description="Copy the best checkpoint of a finished training run, with its configuration, held-out test "
+                    "results and a written training record, into checkpoints/, where evaluate.compare looks.")
+    parser.add_argument("run", type=Path, help=(
+        "A finished run folder of python -m toolkit.train. Default: none, it must be given."))
+    parser.add_argument("--dest", type=Path, help=(
+        "Target folder. Default: checkpoints/<method>/N<N>_K<K>_<dynamics>."))
+    parser.add_argument("--force", action="store_true", help=(
+        "Replace a shipped checkpoint even when this run's held-out test is worse (a lower success rate, then "
+        "more collisions, then a longer mean time to goal). Default: a worse run is refused."))
+    return parser
+
+
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m toolkit.ship", description=__doc__.split("\n\n")[0])
-    parser.add_argument("run", type=Path, help="a finished run folder of python -m toolkit.train")
-    parser.add_argument("--dest", type=Path, help="target folder (default checkpoints/<method>/N<N>_K<K>_<dynamics>)")
-    parser.add_argument("--force", action="store_true",
-                        help="replace a shipped checkpoint even when this run's held-out test is worse")
+    parser = build_parser()
     args = parser.parse_args(argv)
     try:
         dest = ship(args.run, args.dest, args.force)

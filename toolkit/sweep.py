@@ -46,17 +46,33 @@ from toolkit.sweeps.trial import STOP_FILE, Outcome
 INTERRUPTED = 130
 
 
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m toolkit.sweep",
+        description="Run a grid of training runs from a sweep file, on this machine or a Ray cluster, resumably.",
+        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__.split("\n\n", 2)[2].replace("``", ""))
+    parser.add_argument("sweep", help=(
+        "Sweep file (toolkit/sweeps/spec.py describes the format), or the name of a shipped one: smoke or paper. "
+        "Default: none, it must be given."))
+    parser.add_argument("--out", type=Path, help=(
+        "Output folder. Default: the sweep file's out entry (runs/sweeps/<name> if it has none)."))
+    parser.add_argument("--backend", choices=("ray", "local"), default="ray", help=(
+        "Where the trials run: ray (a local Ray, or the cluster of --address) or local (a process pool without "
+        "Ray). Default: ray."))
+    parser.add_argument("--cpus", type=int, help=(
+        f"CPUs of the local Ray or pool. Default: all but one, at least one ({default_cpus()} on this machine)."))
+    parser.add_argument("--address", help=(
+        "Join a running Ray cluster: auto or HOST:PORT. Default: start a local Ray."))
+    parser.add_argument("--only", nargs="+", metavar="GLOB", help=(
+        "Run only the trials whose names match one of these patterns. Default: every trial."))
+    parser.add_argument("--dry-run", action="store_true", help=(
+        "List the trials and their state, and run nothing. Default: run the trials."))
+    parser.add_argument("--refresh", type=float, default=2.0, help="Seconds between table updates. Default: 2.")
+    return parser
+
+
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog="python -m toolkit.sweep", description=__doc__.split("\n\n")[0],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__.split("\n\n", 2)[2])
-    parser.add_argument("sweep", help="sweep file, or the name of a shipped one (smoke, paper)")
-    parser.add_argument("--out", type=Path, help="output folder (default: the sweep file's 'out')")
-    parser.add_argument("--backend", choices=("ray", "local"), default="ray", help="ray (default) or a local process pool")
-    parser.add_argument("--cpus", type=int, help=f"CPUs of the local Ray or pool (default {default_cpus()}: all but one)")
-    parser.add_argument("--address", help="join a running Ray cluster: auto or HOST:PORT (default: start a local Ray)")
-    parser.add_argument("--only", nargs="+", metavar="GLOB", help="run only the trials whose names match a pattern")
-    parser.add_argument("--dry-run", action="store_true", help="list the trials and their state, run nothing")
-    parser.add_argument("--refresh", type=float, default=2.0, help="seconds between table updates (default 2)")
+    parser = build_parser()
     args = parser.parse_args(argv)
     if args.cpus is not None and args.cpus < 1:
         parser.error(f"--cpus must be >= 1, got {args.cpus}")

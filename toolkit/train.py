@@ -200,29 +200,62 @@ def build_trainer(config: dict[str, Any], world: WorldConfig) -> Trainer:
         raise SystemExit(f"algo config: {error}") from None
 
 
+def build_parser() -> argparse.ArgumentParser:
+    world = WorldConfig()
+    parser = argparse.ArgumentParser(
+        prog="python -m toolkit.train",
+        description="Train a learned method of the table of methods (MARL, MARL+RVO, C-PPO and their variants) "
+                    "into a run folder, validating it on the way and testing it on held-out episodes at the end.")
+    parser.add_argument("method", choices=trainable_methods(), help=(
+        "Learned method to train, a row of the table of methods in toolkit/methods.py. Default: none, it must be "
+        "given."))
+    parser.add_argument("--robots", type=int, help=(
+        f"Number of robots N. Default: the YAML's world.robots ({world.robots} if it sets none); with --resume, "
+        "the run's own."))
+    parser.add_argument("--obstacles", type=int, help=(
+        f"Number of obstacles K. Default: the YAML's world.obstacles ({world.obstacles} if it sets none); with "
+        "--resume, the run's own."))
+    parser.add_argument("--dynamics", choices=sorted(DYNAMICS), help=(
+        f"Robot dynamics model. Default: the YAML's world.dynamics ({world.dynamics} if it sets none); with "
+        "--resume, the run's own."))
+    parser.add_argument("--seed", type=int, help=(
+        "Run seed of the networks, the exploration and the training scenarios. Default: the YAML's algo.seed, "
+        "else 0; with --resume, the run's own."))
+    parser.add_argument("--timesteps", type=int, help=(
+        "Total environment transitions to train for (B per batched world step). Default: the YAML's timesteps; "
+        "with --resume, the run's own."))
+    parser.add_argument("--out", type=Path, help=(
+        "Run folder; --resume needs it. Default: runs/<method>_N<N>_K<K>_<dynamics>_s<seed>."))
+    parser.add_argument("--config", type=Path, help=(
+        "YAML file with the method's settings. Default: toolkit/configs/<method>.yaml."))
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help=(
+        "Override one entry of the configuration (repeatable): a dotted key into the YAML such as "
+        "algo.hidden=64 or world.reward.heading_weight=0.5, the value read as YAML; a bare key is looked up at "
+        "the top level, then in algo, then in world. Default: no overrides."))
+    parser.add_argument("--resume", action="store_true", help=(
+        "Continue the run in --out from its latest checkpoint with its saved configuration. Default: start a "
+        "new run."))
+    parser.add_argument("--init-from", type=Path, metavar="CHECKPOINT", help=(
+        "Warm start: load the networks of this checkpoint (or of a run folder's best, else latest, checkpoint) "
+        "before training; with the size-agnostic 'set' networks it may come from another team size, obstacle "
+        "count or dynamics model (a curriculum), and the run records it as its parent. Default: freshly "
+        "initialised networks."))
+    parser.add_argument("--eval-every", type=int, help=(
+        "Validation period in environment transitions; 0 runs only the final test. Default: the YAML's "
+        "eval_every; with --resume, the run's own."))
+    parser.add_argument("--eval-episodes", type=int, help=(
+        "Episodes per validation. Default: the YAML's eval_episodes; with --resume, the run's own."))
+    parser.add_argument("--num-envs", type=int, help=(
+        "Number B of environments stepped together. Default: the YAML's algo.num_envs; with --resume, the run's "
+        "own, which cannot change."))
+    parser.add_argument("--time-limit", type=float, help=(
+        "Stop training after this many minutes, then save and test. Default: no limit (train for --timesteps)."))
+    parser.add_argument("--no-progress", action="store_true", help="Hide the progress bar. Default: shown.")
+    return parser
+
+
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog="python -m toolkit.train", description=__doc__.split("\n\n")[0],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("method", choices=trainable_methods())
-    parser.add_argument("--robots", type=int, help="N (default: YAML world.robots)")
-    parser.add_argument("--obstacles", type=int, help="K (default: YAML world.obstacles)")
-    parser.add_argument("--dynamics", choices=sorted(DYNAMICS))
-    parser.add_argument("--seed", type=int, help="run seed (default 0)")
-    parser.add_argument("--timesteps", type=int, help="total environment transitions (default: YAML)")
-    parser.add_argument("--out", type=Path, help="run folder (default runs/<method>_N<N>_K<K>_<dynamics>_s<seed>)")
-    parser.add_argument("--config", type=Path, help="YAML with the method's settings (default toolkit/configs/<method>.yaml)")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a config entry (repeatable)")
-    parser.add_argument("--resume", action="store_true", help="continue from DIR/latest")
-    parser.add_argument("--init-from", type=Path, metavar="CHECKPOINT",
-                        help="warm start: load the networks of this checkpoint (or run folder's best/latest) before "
-                             "training; with the size-agnostic 'set' networks it may come from another team size, "
-                             "obstacle count or dynamics model (a curriculum); the run records it as its parent")
-    parser.add_argument("--eval-every", type=int, help="validation period in transitions (0: only the final test)")
-    parser.add_argument("--eval-episodes", type=int, help="validation episodes")
-    parser.add_argument("--num-envs", type=int, help="B, environments stepped together")
-    parser.add_argument("--time-limit", type=float, help="stop training after this many minutes (then save and test)")
-    parser.add_argument("--no-progress", action="store_true", help="no tqdm bar")
+    parser = build_parser()
     args = parser.parse_args(argv)
     if args.timesteps is not None and args.timesteps < 1:
         parser.error(f"--timesteps must be a positive number of environment transitions, got {args.timesteps}")
