@@ -151,6 +151,20 @@ def test_safety_override_brakes_and_scenarios(head_on: Path) -> None:
     assert safe["braked_share"] == pytest.approx(sum(safe["per_episode"]["brakes"]) / robot_steps)
 
 
+def test_a_yaml_scenario_file_runs_the_same_episodes_as_its_json(head_on: Path) -> None:
+    import yaml
+
+    as_yaml = head_on.parent / "head_on.yaml"
+    as_yaml.write_text(yaml.safe_dump(HEAD_ON))
+    records = []
+    for path in (head_on, as_yaml):
+        out = head_on.parent / f"{path.suffix[1:]}.json"
+        main(["--methods", "goalindex:GoalIndex", "--scenario", str(path), "--workers", "1", "--json", str(out),
+              "--no-progress"])
+        records.append(json.loads(out.read_text())["methods"]["goalindex:GoalIndex"])
+    assert records[0]["episodes"] == 2 and records[0]["per_episode"] == records[1]["per_episode"]
+
+
 @pytest.mark.skipif("vo" not in SAFETY_MODES, reason="the world has no 'vo' safety mode")
 def test_vo_mode_has_no_brake(head_on: Path) -> None:
     out = head_on.parent / "vo.json"
