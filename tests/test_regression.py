@@ -61,7 +61,7 @@ LEARNED_PINNED = {
     ("marl-assigned", 3, 4, "holonomic"): (256, 0, 30000),
     ("marl-assigned", 4, 3, "holonomic"): (340, 0, 30000),
     ("marl-assigned", 5, 3, "holonomic"): (449, 0, 30000),
-    ("marl-rvo", 3, 2, "holonomic"): (0, 12, 26916),
+    ("marl-rvo", 3, 2, "holonomic"): (0, 89, 6290),
     ("marl-rvo", 3, 2, "unicycle"): (0, 0, 30000),
     ("marl-rvo", 3, 3, "holonomic"): (0, 94, 4912),
     ("marl-rvo", 3, 3, "unicycle"): (0, 0, 30000),

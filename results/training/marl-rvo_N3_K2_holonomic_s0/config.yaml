@@ -8,7 +8,7 @@ eval_episodes: 200
 eval_seed: 20000
 test_episodes: 500
 test_seed: 10000
-checkpoint_every: 4000000
+checkpoint_every: 250000
 log_every: 20000
 world:
   robots: 3
@@ -42,6 +42,7 @@ algo:
   train_every: 1
   updates_per_step: 1
   num_envs: 64
-  save_replay: true
+  save_replay: false
   torch_threads: 1
   seed: 0
+  critic: team
