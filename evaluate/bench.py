@@ -13,7 +13,7 @@ JSON shape (stable across versions; sections add keys)::
      "batched_none_vs_vmas": X, "batched_min_vs_vmas": X, "orca_B1024_time_vs_rvo2_N3": X, ...},
      "orca_us_per_robot_step": {"N3": {"B1": US, "B1024": US}, "N5": ..., "N10": ...},
      "gap_planning_ms": {"lattice": {"N3": MS, "N5": ..., "N10": ...}, "ompl": {...}},
-     "maddpg_updates_per_s_B1024": {"N3": {"paper": UPS, "shipped": UPS}, "N5": ...},
+     "maddpg_updates_per_s": {"N3": {"paper": UPS, "shipped": UPS}, "N5": ...},
      "maddpg_training_env_steps_per_s": {"N3_K3": STEPS_PER_S, "N5_K3": ...},
      "rvo2_us_per_agent_step": {"N3": US, ...}}   (the last one with --peers)
 
@@ -201,8 +201,9 @@ def maddpg_updates(seconds: float) -> dict[str, dict[str, float]]:
     data in the buffer (K = 3).
 
     ``paper``: the paper's network (2-layer MLPs, hidden 128, one per robot, batch 1024); ``shipped``: the
-    shipped ``marl-rvo`` YAML's (one shared MLP with a robot one-hot, hidden 64, batch 256); ``set``: the
-    same YAML with the size-agnostic set networks at hidden 32 (the curriculum runs' setting).
+    shipped ``marl-rvo`` YAML's (one shared MLP with a robot one-hot, hidden 64, batch 256, per-robot
+    critics); ``team``: the same YAML with one team critic (``critic: team``, the shipped N = 3, K = 2 and
+    K = 4 runs); ``set``: the same YAML with the size-agnostic set networks at hidden 32 (the curriculum runs').
     """
     from evaluate.bench_maddpg import measure_update_speed
     from toolkit.maddpg import MADDPGConfig
@@ -210,20 +211,23 @@ def maddpg_updates(seconds: float) -> dict[str, dict[str, float]]:
 
     variants = {"paper": MADDPGConfig(hidden=128, batch_size=1024),
                 "shipped": MADDPGConfig.from_dict(load_config("marl-rvo")["algo"]),
+                "team": MADDPGConfig.from_dict({**load_config("marl-rvo")["algo"], "critic": "team"}),
                 "set": MADDPGConfig.from_dict({**load_config("marl-rvo")["algo"], "network": "set", "hidden": 32})}
     return {f"N{n}": {name: measure_update_speed(n, 3, seconds=seconds, config=config)["updates_per_s"]
                       for name, config in variants.items()} for n in (3, 5)}
 
 
 def maddpg_training(seconds: float) -> dict[str, dict[str, float]]:
-    """Training env-steps/s of MARL+RVO (sigmoid world, updates running) with the shipped ``marl-rvo`` YAML."""
+    """Training env-steps/s of MARL+RVO (sigmoid world, updates running) with the shipped ``marl-rvo`` YAML
+    (``shipped``: per-robot critics) and with its team critic (``team``)."""
     from evaluate.bench_maddpg import measure_training_speed
     from toolkit.maddpg import MADDPGConfig
     from toolkit.train import load_config
 
-    algo = MADDPGConfig.from_dict(load_config("marl-rvo")["algo"])
-    return {f"N{n}_K3": measure_training_speed(n, 3, "sigmoid", seconds=seconds, config=algo)["env_steps_per_s"]
-            for n in (3, 5)}
+    yaml = load_config("marl-rvo")["algo"]
+    variants = {"shipped": MADDPGConfig.from_dict(yaml), "team": MADDPGConfig.from_dict({**yaml, "critic": "team"})}
+    return {f"N{n}_K3": {name: measure_training_speed(n, 3, "sigmoid", seconds=seconds, config=config)["env_steps_per_s"]
+                         for name, config in variants.items()} for n in (3, 5)}
 
 
 def rvo2_peer(seconds: float) -> dict[str, float]:
@@ -240,7 +244,7 @@ SECTIONS: dict[str, Callable[[float], Any]] = {
     "peak_rss_mb_B1024": peak_rss_mb,
     "orca_us_per_robot_step": orca,
     "gap_planning_ms": gap,
-    "maddpg_updates_per_s_B1024": maddpg_updates,
+    "maddpg_updates_per_s": maddpg_updates,
     "maddpg_training_env_steps_per_s": maddpg_training,
 }
 PEER_SECTIONS: dict[str, Callable[[float], Any]] = {"peers": peers, "rvo2_us_per_agent_step": rvo2_peer}

@@ -32,12 +32,13 @@ def test_unknown_section_is_refused(capsys) -> None:
 @pytest.mark.slow
 def test_maddpg_sections_measure_both_team_sizes(tmp_path) -> None:
     path = tmp_path / "bench.json"
-    main(["--seconds", "0.05", "--only", "maddpg_updates_per_s_B1024,maddpg_training_env_steps_per_s", "--json", str(path)])
+    main(["--seconds", "0.05", "--only", "maddpg_updates_per_s,maddpg_training_env_steps_per_s", "--json", str(path)])
     results = json.loads(path.read_text())
-    assert set(results["maddpg_updates_per_s_B1024"]) == {"N3", "N5"}
-    assert set(results["maddpg_updates_per_s_B1024"]["N5"]) == {"paper", "shipped", "set"}
+    assert set(results["maddpg_updates_per_s"]) == {"N3", "N5"}
+    assert set(results["maddpg_updates_per_s"]["N5"]) == {"paper", "shipped", "team", "set"}
     assert set(results["maddpg_training_env_steps_per_s"]) == {"N3_K3", "N5_K3"}
-    assert all(v > 0 for v in results["maddpg_training_env_steps_per_s"].values())
+    assert all(set(v) == {"shipped", "team"} and min(v.values()) > 0
+               for v in results["maddpg_training_env_steps_per_s"].values())
 
 
 @pytest.mark.slow

@@ -354,10 +354,10 @@ def test_maddpg_bench_file_is_listed_and_a_malformed_one_named(tmp_path: Path) -
     results_dir = tmp_path / "results"
     results_dir.mkdir()
     (results_dir / "bench.json").write_text(json.dumps({"single_env": {"N3_K3": {"min": 10.0}}}))
-    (results_dir / res.MADDPG_BENCH).write_text(json.dumps({"maddpg_updates_per_s_B1024": {"N3": {"paper": 33.9}}}))
+    (results_dir / res.MADDPG_BENCH).write_text(json.dumps({"maddpg_updates_per_s": {"N3": {"paper": 33.9}}}))
     loaded = res.load_results(results_dir, tmp_path / "checkpoints")
     text = "\n".join(res.section_bench(loaded))
-    assert "`maddpg_updates_per_s_B1024.N3.paper` | 33.9" in text
+    assert "`maddpg_updates_per_s.N3.paper` | 33.9" in text
     (results_dir / res.MADDPG_BENCH).write_text("[1, 2]")
     with pytest.raises(res.ResultsError, match=res.MADDPG_BENCH):
         res.section_bench(loaded)

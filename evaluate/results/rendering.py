@@ -25,7 +25,7 @@ from toolkit.methods import METHODS, ConfigKey, default_compare_methods
 
 PAPER_RESULTS = tuple(m.name for m in METHODS.values() if m.paper_results)  # the methods the paper reports on
 PAPER_MADDPG = tuple(m for m in PAPER_RESULTS if METHODS[m].algorithm == "maddpg")  # its MADDPG methods (setup)
-MADDPG_BENCH_COMMAND = ("python -m evaluate.bench --only maddpg_updates_per_s_B1024,maddpg_training_env_steps_per_s "
+MADDPG_BENCH_COMMAND = ("python -m evaluate.bench --only maddpg_updates_per_s,maddpg_training_env_steps_per_s "
                         "--seconds 3 --json")
 FIGURE_CAPTIONS = {
     "velocity_obstacle.png": "Union of truncated velocity obstacles, a commanded velocity and its min and sigmoid "
@@ -292,8 +292,10 @@ def section_bench(results: Results) -> list[str]:
         data = load_json(extra)
         if not isinstance(data, dict):
             raise ResultsError(f"{extra}: not a bench report (top level is not an object)")
-        lines += ["", f"MADDPG update rounds per second (batch 1024; `paper`: hidden 128, one network per robot; "
-                  f"`shipped`: hidden 64, shared) and training env-steps/s of the shipped MARL+RVO YAML, from "
+        lines += ["", f"MADDPG update rounds per second (`paper`: hidden 128, one network per robot, batch 1024; "
+                  f"`shipped`: the marl-rvo YAML, hidden 64, shared, batch 256, per-robot critics; `team`: the same "
+                  f"with one team critic; `set`: the set networks, hidden 32) and training env-steps/s of the "
+                  f"MARL+RVO YAML, from "
                   f"`{show(extra)}` (`{MADDPG_BENCH_COMMAND} {show(extra)}`):", ""]
         lines += table(["measure", "value"], [[f"`{k}`", _number(v)] for k, v in _flatten(
             {k: v for k, v in data.items() if k != "machine"})])
