@@ -272,7 +272,8 @@ def test_an_interrupted_sweep_saves_every_trial_and_resumes(tmp_path) -> None:
     first, second = "marl-rvo_N3_K3_holonomic_s0", "marl-rvo_N3_K3_holonomic_s1"
     command = [sys.executable, "-m", "toolkit.sweep", str(tmp_path / "long.yaml"), "--out", str(out), "--cpus", "1",
                "--refresh", "0.5"]
-    driver = subprocess.Popen(command, cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    driver = subprocess.Popen(command, cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                              preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # even under nohup &
     try:
         deadline = time.monotonic() + 300  # a hang guard, generous: Ray and the trial start slowly on a loaded machine
         while not (out / first / "latest" / "meta.json").is_file():  # mid-way: after its first checkpoint

@@ -166,7 +166,8 @@ def test_sigint_in_a_subprocess_saves_and_exits_with_130(tmp_path: Path) -> None
     out = tmp_path / "run"
     command = [sys.executable, "-m", "toolkit.train", "marl", "--timesteps", "100000000", "--out", str(out), *MADDPG_TINY,
                "--set", "eval_every=0"]
-    process = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    process = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # even under nohup &
     deadline = time.time() + 60
     while not (out / "command.txt").exists() and time.time() < deadline:
         time.sleep(0.2)
@@ -429,6 +430,7 @@ def test_a_second_ctrl_c_during_a_save_waits_for_the_checkpoint(tmp_path: Path, 
     out = tmp_path / "run"
     run("marl", out, 96)
     before = load_checkpoint(out / "latest")
+    handler = signal.getsignal(signal.SIGINT)  # default_int_handler, or SIG_IGN under nohup &
     original = checkpoint_module.atomic_write_bytes
     written: list[str] = []
 
@@ -446,4 +448,4 @@ def test_a_second_ctrl_c_during_a_save_waits_for_the_checkpoint(tmp_path: Path, 
     after = load_checkpoint(out / "latest")  # complete and consistent: the new model with the new meta
     assert after.meta["steps"] == 97
     assert all(torch.equal(after.model[k], model[k]) for k in model)
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handlers restored
+    assert signal.getsignal(signal.SIGINT) is handler  # handlers restored
