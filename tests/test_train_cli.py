@@ -142,6 +142,26 @@ def test_resume_of_cppo_continues_the_step_counter(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
+def test_a_validation_cut_by_ctrl_c_runs_on_resume(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    original = train.Run.validate
+    cut = {"done": False}
+
+    def interrupted(self: train.Run) -> None:
+        if self.trainer.steps == 320 and not cut["done"]:  # Ctrl-C while the validation at 320 runs
+            cut["done"] = True
+            raise KeyboardInterrupt
+        original(self)
+
+    monkeypatch.setattr(train.Run, "validate", interrupted)
+    out = tmp_path / "run"
+    assert run("marl-rvo", out, 480) == train.INTERRUPTED
+    assert load_checkpoint(out / "latest").meta["steps"] == 320  # saved at the step of the cut validation
+    assert train.main(["marl-rvo", "--out", str(out), "--resume", "--timesteps", "480", "--no-progress"]) == 0
+    steps = [int(r["step"]) for r in evaluations(out) if r["split"] == "val"]
+    assert steps == [160, 320, 480]  # the cut one once, on resume; none twice
+
+
+@pytest.mark.slow
 def test_ctrl_c_saves_the_latest_checkpoint_and_exits_cleanly(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from toolkit.maddpg import MADDPGTrainer
 

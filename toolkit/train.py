@@ -391,6 +391,7 @@ class Run:
                                      training=True, replay=True)
         self.trainer.load(checkpoint.model, checkpoint.training, checkpoint.replay)
         self.previous_wall = float(checkpoint.meta.get("wall_time_s", 0.0))
+        self.last_eval = checkpoint.meta.get("evaluation")  # the last validation that finished before the save
         score = checkpoint.meta.get("best_score")
         if score is None and (self.out / "best").is_dir():
             score = read_meta(self.out / "best").get("best_score")
@@ -465,7 +466,9 @@ class Run:
         c = self.config
         total = int(c["timesteps"])
         t = self.trainer
-        due = {"eval": _next_multiple(t.steps, c["eval_every"]), "save": _next_multiple(t.steps, c["checkpoint_every"]),
+        # a validation interrupted before its row was written is due at once on resume, not skipped
+        validated = int((self.last_eval or {}).get("step", 0))
+        due = {"eval": _next_multiple(min(validated, t.steps), c["eval_every"]), "save": _next_multiple(t.steps, c["checkpoint_every"]),
                "log": _next_multiple(t.steps, c["log_every"])}
         bar = tqdm(total=total, initial=min(t.steps, total), unit="step", unit_scale=True, disable=not self.progress,
                    mininterval=1.0 if sys.stderr.isatty() else 30.0, dynamic_ncols=True)
@@ -493,6 +496,9 @@ class Run:
                 raise TimeLimit
 
         try:
+            if due["eval"] <= t.steps:  # the cut validation, at the step it was due
+                self.validate()
+                due["eval"] = _next_multiple(t.steps, c["eval_every"])
             t.learn(total, hook)
         except TimeLimit:
             state["limited"] = True
