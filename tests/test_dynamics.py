@@ -11,7 +11,6 @@ import pytest
 from envs.config import WorldConfig
 from envs.dynamics import DYNAMICS, make_dynamics
 from envs.world import World
-from tests.audit import SweptAudit
 from tests.test_safety import adversarial_actions, run_audited
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -132,4 +131,3 @@ def test_planners_hold_no_model_names() -> None:
                     if isinstance(operand, ast.Constant) and operand.value in names:
                         found.append(f"{path.name}:{node.lineno}")
     assert not found, f"model names compared in planners: {found}"
-    assert SweptAudit  # the audit module is importable (fcl present) for the safety tests above

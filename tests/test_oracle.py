@@ -75,18 +75,19 @@ def test_double_integrator_episodes_are_collision_free_and_cover_the_goals(robot
     world = World(config.replace(safety=policy.safety), num_envs=6, seed=3)
     world.reset()
     policy.reset(world, np.arange(6))
-    audits = [SweptAudit(config.robot_radius, config.collision_margin, config.bound) for _ in range(6)]
+    audit = SweptAudit(config.robot_radius, config.collision_margin, config.bound)
+    audited = 0
     done = np.zeros(6, dtype=bool)
     for _ in range(config.episode_length):
         before = world.positions.copy()
         step = world.step(policy.act(world))
         assert step.collisions[~done].sum() == 0
-        for env in np.flatnonzero(~done):
-            audits[env].step(before[env], world.positions[env], world.obstacle_centres[env], world.obstacle_radii[env])
+        hits = audit.step_batch(before, world.positions, world.obstacle_centres, world.obstacle_radii)
+        audited += int(hits[~done].sum())  # each episode until its success
         done |= step.success
         if done.all():
             break
-    assert sum(a.collisions for a in audits) == 0 and done.mean() >= 0.8
+    assert audited == 0 and done.mean() >= 0.8
 
 
 @pytest.mark.slow

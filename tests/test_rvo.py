@@ -18,10 +18,11 @@ def run_episodes(world: World, policy, seeds: np.ndarray, audit_envs: int = 0) -
     """Run one episode per environment; counts only what happens before each episode's success."""
     policy.reset(world, seeds)
     c = world.config
-    audits = [SweptAudit(c.robot_radius, c.collision_margin, c.bound) for _ in range(audit_envs)]
+    audit = SweptAudit(c.robot_radius, c.collision_margin, c.bound)
     done = np.zeros(world.num_envs, dtype=bool)
     arrival = np.full(world.num_envs, -1)
     collisions = np.zeros(world.num_envs, dtype=np.int64)
+    audited = 0
     actions = []
     for step in range(c.episode_length):
         before = world.positions.copy()
@@ -29,15 +30,16 @@ def run_episodes(world: World, policy, seeds: np.ndarray, audit_envs: int = 0) -
         actions.append(action)
         result = world.step(action)
         collisions += np.where(done, 0, result.collisions)
-        for env, audit in enumerate(audits):
-            if not done[env]:
-                audit.step(before[env], world.positions[env], world.obstacle_centres[env], world.obstacle_radii[env])
+        if audit_envs:  # the first audit_envs environments, until each one's success
+            hits = audit.step_batch(before[:audit_envs], world.positions[:audit_envs],
+                                    world.obstacle_centres[:audit_envs], world.obstacle_radii[:audit_envs])
+            audited += int(hits[~done[:audit_envs]].sum())
         arrival[result.success & ~done] = step + 1
         done |= result.success
         if done.all():
             break
     return {"success": done, "arrival": arrival, "collisions": collisions, "actions": np.array(actions),
-            "audited": sum(audit.collisions for audit in audits)}
+            "audited": audited}
 
 
 def make_world(envs: int, seed: int, **config) -> World:

@@ -59,8 +59,7 @@ def run_audited(config: WorldConfig, seed: int, policy: str, steps: int) -> tupl
         before = world.positions.copy()
         result = world.step(actions)
         counted += int(result.collisions.sum())
-        for b in range(world.num_envs):
-            audit.step(before[b], world.positions[b], world.obstacle_centres[b], world.obstacle_radii[b])
+        audit.step_batch(before, world.positions, world.obstacle_centres, world.obstacle_radii)
     return audit.collisions, counted
 
 
@@ -118,8 +117,8 @@ def test_world_collision_count_agrees_with_fcl_without_safety() -> None:
     for _ in range(40):
         before = world.positions.copy()
         contacts = world.step(adversarial_actions(world, rng)).contacts
-        for b in range(world.num_envs):
-            assert audit.step(before[b], world.positions[b], world.obstacle_centres[b], world.obstacle_radii[b]) == contacts[b]
+        hits = audit.step_batch(before, world.positions, world.obstacle_centres, world.obstacle_radii)
+        assert np.array_equal(hits, contacts)
 
 
 # --- touching pairs: no rounding creep, no deadlock -------------------------------------------------
