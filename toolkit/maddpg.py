@@ -65,7 +65,7 @@ from envs.config import WorldConfig
 from envs.world import World
 from toolkit.dataclass_io import DictConfig
 from toolkit.networks import Entities, SetActor, SetCritic, mlp
-from toolkit.rewards import SIGNALS, TrainingSignal
+from toolkit.rewards import ASSIGNMENT_FREE, SIGNALS, TrainingSignal
 
 NETWORKS: tuple[str, ...] = ("set", "mlp")
 CRITICS: tuple[str, ...] = ("per-robot", "team")
@@ -95,7 +95,7 @@ class MADDPGConfig(DictConfig):
     tau: float = 0.01  # soft target update, *ref*
     grad_clip: float = 0.5  # max gradient norm per network, *ref*
     actor_reg: float = 1e-3  # weight of mean(pre_tanh^2) in the actor loss, *ref*
-    reward_signal: str = "nearest"  # terms of toolkit/rewards.py: "nearest" (assignment-free) or "assignment"
+    reward_signal: str = "nearest"  # terms of toolkit/rewards.py: "nearest", "chamfer" (assignment-free), "assignment"
     shaping_weight: float = 0.0  # potential-based shaping on reward_signal's potential; 0 = off
     dense_weight: float = 0.0  # NOT potential-based: + dense_weight * reward_signal's terms of s' per step
     shaping_precision: float = 0.0  # weight of the near-goal well in the signal (toolkit/rewards.py)
@@ -183,7 +183,7 @@ class MADDPGConfig(DictConfig):
     @property
     def assignment_free(self) -> bool:
         """The paper's principle: one team reward, identical for all robots, no assignment in it."""
-        return self.reward_signal == "nearest" or not (self.shaping_weight or self.dense_weight)
+        return self.reward_signal in ASSIGNMENT_FREE or not (self.shaping_weight or self.dense_weight)
 
 
 # --- seeding (the one place) -----------------------------------------------------------------------

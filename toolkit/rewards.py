@@ -10,7 +10,9 @@ Two families, and a clear line between them:
   every goal has a robot on it, which with ``N = M`` robots means a perfect matching, so the optimum is
   the paper's task; a robot gains from approaching goal ``j`` only while it is ``j``'s nearest robot,
   which is the credit structure of MPE's ``simple_spread`` (sum over landmarks of the nearest agent's
-  distance), the setting the paper's MADDPG descends from.
+  distance), the setting the paper's MADDPG descends from. ``"chamfer"`` adds the mirror sum, over robots,
+  of each robot's cost to its own best goal (the symmetric Chamfer distance between the robot and goal
+  sets): still a min on each side and no matching, it also pulls a robot that is no goal's nearest.
 - **Assignment-based** (``"assignment"``, *not* the paper's): the coverage metric summed along the best
   robot-to-goal permutation, optionally split per robot (critic ``n`` gets robot ``n``'s share). Kept for
   the ``marl-rvo-assigned`` ablation, which shows what an assignment in the training signal buys.
@@ -32,7 +34,8 @@ import numpy as np
 
 from envs.world import World
 
-SIGNALS: tuple[str, ...] = ("nearest", "assignment")
+SIGNALS: tuple[str, ...] = ("nearest", "chamfer", "assignment")
+ASSIGNMENT_FREE: tuple[str, ...] = ("nearest", "chamfer")
 
 
 def _well(cost: np.ndarray, precision: float, epsilon: float) -> np.ndarray:
@@ -47,6 +50,15 @@ def goal_costs(world: World) -> np.ndarray:
 def nearest_terms(world: World, precision: float = 0.0) -> np.ndarray:
     """Minus each goal's best-robot cost (plus well), ``(B, M)``; assignment-free, relabeling-invariant."""
     return -_well(goal_costs(world), precision, world.config.coverage_threshold)
+
+
+def chamfer_terms(world: World, precision: float = 0.0) -> np.ndarray:
+    """The goal-side terms of ``nearest_terms`` and minus each robot's cost to its best goal, ``(B, M + N)``;
+    assignment-free and relabeling-invariant."""
+    cost = world.goal_distances() + world.heading_distances()  # (B, robots, goals)
+    epsilon = world.config.coverage_threshold
+    return -np.concatenate([_well(cost.min(axis=1), precision, epsilon), _well(cost.min(axis=2), precision, epsilon)],
+                           axis=1)
 
 
 _PERMUTATIONS: dict[int, np.ndarray] = {}
@@ -65,7 +77,8 @@ def assignment_terms(world: World, precision: float = 0.0) -> np.ndarray:
     return -pair[np.arange(pair.shape[0]), best]
 
 
-TERMS: dict[str, Callable[..., np.ndarray]] = {"nearest": nearest_terms, "assignment": assignment_terms}
+TERMS: dict[str, Callable[..., np.ndarray]] = {"nearest": nearest_terms, "chamfer": chamfer_terms,
+                                               "assignment": assignment_terms}
 
 
 def potential(world: World, signal: str, precision: float = 0.0) -> np.ndarray:
@@ -113,7 +126,7 @@ class TrainingSignal:
         """The stored reward after the step: ``(B,)`` team, or ``(B, N)`` with ``per_robot_rewards``."""
         if not self.active:
             return team_reward
-        terms = TERMS[self.signal](world, self.precision)  # (B, M) or (B, N)
+        terms = TERMS[self.signal](world, self.precision)  # (B, M), (B, M + N) or (B, N)
         rewards = team_reward.astype(np.float64)
         if self.shaping_weight:  # Phi(terminal) = 0 keeps the shaping policy-invariant in episodic tasks
             after = np.where(terminated, 0.0, terms.sum(axis=1))
