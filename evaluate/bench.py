@@ -209,10 +209,11 @@ def maddpg_updates(seconds: float) -> dict[str, dict[str, float]]:
     from toolkit.maddpg import MADDPGConfig
     from toolkit.train import load_config
 
+    shipped = load_config("marl-rvo")["algo"]
     variants = {"paper": MADDPGConfig(hidden=128, batch_size=1024),
-                "shipped": MADDPGConfig.from_dict(load_config("marl-rvo")["algo"]),
-                "team": MADDPGConfig.from_dict({**load_config("marl-rvo")["algo"], "critic": "team"}),
-                "set": MADDPGConfig.from_dict({**load_config("marl-rvo")["algo"], "network": "set", "hidden": 32})}
+                "shipped": MADDPGConfig.from_dict(shipped),
+                "team": MADDPGConfig.from_dict({**shipped, "critic": "team"}),
+                "set": MADDPGConfig.from_dict({**shipped, "network": "set", "hidden": 32})}
     return {f"N{n}": {name: measure_update_speed(n, 3, seconds=seconds, config=config)["updates_per_s"]
                       for name, config in variants.items()} for n in (3, 5)}
 
