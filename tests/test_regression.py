@@ -56,6 +56,7 @@ LEARNED_PINNED = {
     ("cppo", 3, 4, "holonomic"): (0, 90, 6489),
     ("marl", 3, 3, "holonomic"): (145, 16, 16460),
     ("marl", 4, 3, "holonomic"): (283, 0, 30000),
+    ("marl", 5, 3, "holonomic"): (422, 0, 30000),
     ("marl-assigned", 3, 2, "holonomic"): (178, 0, 30000),
     ("marl-assigned", 3, 3, "holonomic"): (213, 2, 28001),
     ("marl-assigned", 3, 4, "holonomic"): (256, 0, 30000),
