@@ -274,6 +274,11 @@ def test_repository_results_render(tmp_path: Path) -> None:
                       tmp_path / "RESULTS.md", notes, "2000-01-01")
     assert "## Collisions against the paper" in text and "| MARL | 3 | 84 |" in text
     assert notes.read_text().rstrip("\n") in text
+    # each checkpoint's training signal is named as its meta records it, assignment-free or not
+    for line in text.splitlines():
+        if "was trained with a reward beyond" in line and "dense" in line:
+            assigned = "assignment-shaped" in line
+            assert ("assignment-based" in line) == assigned and ("assignment-free" in line) != assigned, line
 
 
 def test_figures_option_calls_each_figure_module_with_the_arguments_it_declares(tree: Path, monkeypatch) -> None:

@@ -22,6 +22,7 @@ from evaluate.results.reference import (brakes_cells, section_reference, section
                                         vo_only_rows)
 from toolkit.checkpoint import machine_info
 from toolkit.methods import METHODS, ConfigKey, default_compare_methods
+from toolkit.rewards import ASSIGNMENT_FREE
 
 PAPER_RESULTS = tuple(m.name for m in METHODS.values() if m.paper_results)  # the methods the paper reports on
 PAPER_MADDPG = tuple(m for m in PAPER_RESULTS if METHODS[m].algorithm == "maddpg")  # its MADDPG methods (setup)
@@ -383,11 +384,12 @@ def section_differences(results: Results, claim_list: list[Claim], notes: Path |
         if reward.get("sparse"):
             extras.append(f"+{fmt(reward.get('success_bonus'))} on success and -{fmt(reward.get('collision_penalty'))} "
                           "per collision step")
+        signal = algo.get("reward_signal", algo.get("shaping_potential"))  # the key's name before session 5
+        kind = f"'{signal}', {'assignment-free' if signal in ASSIGNMENT_FREE else 'assignment-based'}"
         if algo.get("dense_weight"):
-            extras.append(f"a dense assignment term of weight {fmt(algo['dense_weight'])}")
-        if algo.get("shaping_weight") and algo.get("shaping_potential") not in (None, "none"):
-            extras.append(f"potential-based shaping ('{algo['shaping_potential']}', weight "
-                          f"{fmt(algo['shaping_weight'])})")
+            extras.append(f"a dense term of weight {fmt(algo['dense_weight'])} ({kind})")
+        if algo.get("shaping_weight") and signal not in (None, "none"):
+            extras.append(f"potential-based shaping ({kind}, weight {fmt(algo['shaping_weight'])})")
         if extras:
             items.append(f"{name(r['method'])} `{r['config']}` was trained with a reward beyond the paper's "
                          f"λ_D r_D + λ_r r_r + λ_C r_C: " + ", ".join(extras) + ".")
