@@ -4,6 +4,7 @@ records is named in the README's row for that file, and a file that records none
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -20,6 +21,7 @@ ROWS: dict[str, list[str]] = {
         ["compare/reference_*.json", "compare/safety_*.json"],
     "`compare/deviation_{setting}_N3_K3_holonomic.json`": ["compare/deviation_*_N3_K3_holonomic.json"],
     "`training/<run>/`": ["training/*/"],
+    "`experiments/<run>/`": ["experiments/*/"],
 }
 
 
@@ -48,8 +50,8 @@ def test_results_readme_names_the_cpu_of_every_file(row: str) -> None:
     files = [path for pattern in ROWS[row] for path in sorted(RESULTS.glob(pattern))]
     assert files, f"no result files for the README row {row}"
     cpus = {recorded_cpu(path) for path in files}
-    for cpu in cpus - {None}:
-        assert cpu in cell, f"results/README.md row {row}: {cpu!r} (recorded by a file) is not named"
+    for cpu in cpus - {None}:  # the whole name: "Intel(R) Xeon(R) Processor" is not found in "... Processor @ 2.00GHz"
+        assert re.search(re.escape(cpu) + r"(?! @)", cell), f"results/README.md row {row}: {cpu!r} (recorded by a file) is not named"
     if None in cpus:
         assert "unknown CPU" in cell, f"results/README.md row {row}: some files record no CPU"
     else:
@@ -58,6 +60,7 @@ def test_results_readme_names_the_cpu_of_every_file(row: str) -> None:
 
 def test_every_result_file_is_described_by_a_readme_row() -> None:
     described = {path for patterns in ROWS.values() for pattern in patterns for path in RESULTS.glob(pattern)}
-    files = {path for pattern in ("baselines/*.json", "*.json", "compare/*.json", "training/*/") for path in RESULTS.glob(pattern)}
+    files = {path for pattern in ("baselines/*.json", "*.json", "compare/*.json", "training/*/", "experiments/*/")
+             for path in RESULTS.glob(pattern)}
     assert files <= described, f"result files without a README row: {sorted(map(str, files - described))}"
     assert set(ROWS) <= set(readme_rows())
