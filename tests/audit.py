@@ -64,9 +64,3 @@ class SweptAudit:
         hits += (np.abs(np.stack([before, after])) > limit).any(axis=(0, 3)).sum(axis=1)
         self.collisions += int(hits.sum())
         return hits
-
-    def step(self, before: np.ndarray, after: np.ndarray, obstacle_centres: np.ndarray,
-             obstacle_radii: np.ndarray) -> int:
-        """Audit one environment's step: robot positions ``(N, 2)`` before/after; returns new hits."""
-        return int(self.step_batch(before[None], after[None], np.asarray(obstacle_centres)[None],
-                                   np.asarray(obstacle_radii)[None])[0])

@@ -297,11 +297,11 @@ def test_chamfer_signal_is_both_sides_nearest_costs_and_relabeling_invariant() -
     goal = cost[0, idle].argmin()
     s = world.scenario()
     starts = s.starts.copy()
-    starts[0, idle] += 0.5 * (s.goals[0, goal, :2] - starts[0, idle])  # goals: (x, y, heading)
+    starts[0, idle] += 0.2 * (s.goals[0, goal, :2] - starts[0, idle])  # goals: (x, y, heading)
     moved = World(world.config, num_envs=6, seed=11)
     moved.reset(scenarios=Scenario(starts, s.start_headings, s.goals, s.obstacle_centres, s.obstacle_radii))
-    if (moved.goal_distances()[0].argmin(axis=0) == cost[0].argmin(axis=0)).all():  # still no goal's nearest
-        assert np.isclose(rewards.potential(moved, "nearest")[0], rewards.potential(world, "nearest")[0])
+    assert (rewards.pair_costs(moved)[0].argmin(axis=0) == cost[0].argmin(axis=0)).all()  # still no goal's nearest
+    assert np.isclose(rewards.potential(moved, "nearest")[0], rewards.potential(world, "nearest")[0])
     assert rewards.potential(moved, "chamfer")[0] > rewards.potential(world, "chamfer")[0]
 
 

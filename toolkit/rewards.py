@@ -42,9 +42,14 @@ def _well(cost: np.ndarray, precision: float, epsilon: float) -> np.ndarray:
     return cost + precision * -np.expm1(-cost / epsilon) if precision else cost
 
 
+def pair_costs(world: World) -> np.ndarray:
+    """Coverage metric of every robot-goal pair, ``d_ij + D_c(i, j)``, ``(B, N robots, M goals)``."""
+    return world.goal_distances() + world.heading_distances()
+
+
 def goal_costs(world: World) -> np.ndarray:
     """Coverage metric of every goal's best robot, ``c_j = min_i (d_ij + D_c(i, j))``, ``(B, M)``."""
-    return (world.goal_distances() + world.heading_distances()).min(axis=1)
+    return pair_costs(world).min(axis=1)
 
 
 def nearest_terms(world: World, precision: float = 0.0) -> np.ndarray:
@@ -55,10 +60,9 @@ def nearest_terms(world: World, precision: float = 0.0) -> np.ndarray:
 def chamfer_terms(world: World, precision: float = 0.0) -> np.ndarray:
     """The goal-side terms of ``nearest_terms`` and minus each robot's cost to its best goal, ``(B, M + N)``;
     assignment-free and relabeling-invariant."""
-    cost = world.goal_distances() + world.heading_distances()  # (B, robots, goals)
-    epsilon = world.config.coverage_threshold
-    return -np.concatenate([_well(cost.min(axis=1), precision, epsilon), _well(cost.min(axis=2), precision, epsilon)],
-                           axis=1)
+    cost = pair_costs(world)
+    return -_well(np.concatenate([cost.min(axis=1), cost.min(axis=2)], axis=1), precision,
+                  world.config.coverage_threshold)
 
 
 _PERMUTATIONS: dict[int, np.ndarray] = {}
@@ -67,7 +71,7 @@ _PERMUTATIONS: dict[int, np.ndarray] = {}
 def assignment_terms(world: World, precision: float = 0.0) -> np.ndarray:
     """Each robot's term ``(B, N)`` along the best (min-sum) robot-to-goal permutation, found by enumerating
     the ``N!`` permutations: minus its coverage metric (plus well) to the goal that permutation gives it."""
-    cost = world.goal_distances() + world.heading_distances()  # (B, robots, goals)
+    cost = pair_costs(world)
     n = cost.shape[1]
     perms = _PERMUTATIONS.get(n)
     if perms is None:

@@ -466,9 +466,9 @@ class Run:
         c = self.config
         total = int(c["timesteps"])
         t = self.trainer
-        # a validation interrupted before its row was written is due at once on resume, not skipped
+        # due after the last finished validation: one that Ctrl-C cut before its row is due at once on resume
         validated = int((self.last_eval or {}).get("step", 0))
-        due = {"eval": _next_multiple(min(validated, t.steps), c["eval_every"]), "save": _next_multiple(t.steps, c["checkpoint_every"]),
+        due = {"eval": _next_multiple(validated, c["eval_every"]), "save": _next_multiple(t.steps, c["checkpoint_every"]),
                "log": _next_multiple(t.steps, c["log_every"])}
         bar = tqdm(total=total, initial=min(t.steps, total), unit="step", unit_scale=True, disable=not self.progress,
                    mininterval=1.0 if sys.stderr.isatty() else 30.0, dynamic_ncols=True)
@@ -478,6 +478,12 @@ class Run:
         class TimeLimit(Exception):
             pass
 
+        def validate_if_due(steps: int) -> None:
+            if steps >= due["eval"]:
+                self.validate()
+                bar.set_postfix(val_success=f"{self.last_eval['success_rate']:.2f}")
+                due["eval"] = _next_multiple(steps, c["eval_every"])
+
         def hook(trainer: Any) -> None:
             steps = trainer.steps
             bar.update(min(steps, total) - state["shown"])  # a last batched step may pass the total: keep it
@@ -485,10 +491,7 @@ class Run:
             if steps >= due["log"]:
                 self.log_training()
                 due["log"] = _next_multiple(steps, c["log_every"])
-            if steps >= due["eval"]:
-                self.validate()
-                bar.set_postfix(val_success=f"{self.last_eval['success_rate']:.2f}")
-                due["eval"] = _next_multiple(steps, c["eval_every"])
+            validate_if_due(steps)
             if steps >= due["save"]:
                 self.save("latest", self.last_eval)
                 due["save"] = _next_multiple(steps, c["checkpoint_every"])
@@ -496,9 +499,7 @@ class Run:
                 raise TimeLimit
 
         try:
-            if due["eval"] <= t.steps:  # the cut validation, at the step it was due
-                self.validate()
-                due["eval"] = _next_multiple(t.steps, c["eval_every"])
+            validate_if_due(t.steps)  # a validation cut by Ctrl-C, at the step it was due
             t.learn(total, hook)
         except TimeLimit:
             state["limited"] = True
