@@ -467,3 +467,69 @@ def test_an_explicit_set_network_checkpoint_runs_at_other_team_sizes(tmp_path) -
         assert result.steps.shape == (2,)
     with pytest.raises(CheckpointError, match="dynamics"):  # another robot model is another action semantics
         evaluate(make_policy("marl-rvo", checkpoint=tmp_path / "n3" / "latest"), WorldConfig(dynamics="unicycle"), episodes=1)
+
+
+# --- the body frame ------------------------------------------------------------------------------------
+def test_body_frame_rotates_every_offset_and_velocity_into_the_robots_heading() -> None:
+    """Goal offsets come out as R(-theta) (g - p) of the world's own state; teammate and obstacle offsets and
+    velocities keep their lengths; the own pose, omega and the goal heading errors are unchanged."""
+    from envs.observation import GOAL_FEATURES, OBSTACLE_FEATURES, OWN_FEATURES, ROBOT_FEATURES
+    from toolkit.networks import to_body_frame
+
+    n, k = 3, 2
+    world = World(WorldConfig(robots=n, obstacles=k, dynamics="unicycle", sensing_radius=10.0), num_envs=6, seed=4)
+    world.reset(seed=4)
+    for _ in range(5):  # moving robots: nonzero own and relative velocities
+        world.step(np.random.default_rng(0).uniform(-1, 1, (6, n, 2)))
+    obs = torch.as_tensor(world.observations(), dtype=torch.float64)
+    body = to_body_frame(obs).numpy()
+    theta = world.headings[..., None]
+    offsets = world.goals[:, None, :, :2] - world.positions[:, :, None, :]  # (B, N, M, 2)
+    ahead = np.cos(theta) * offsets[..., 0] + np.sin(theta) * offsets[..., 1]
+    left = np.cos(theta) * offsets[..., 1] - np.sin(theta) * offsets[..., 0]
+    goals = body[..., OWN_FEATURES:OWN_FEATURES + GOAL_FEATURES * n].reshape(6, n, n, GOAL_FEATURES)
+    np.testing.assert_allclose(goals[..., 0], ahead, atol=1e-5)
+    np.testing.assert_allclose(goals[..., 1], left, atol=1e-5)
+    raw = obs.numpy()
+    raw_goals = raw[..., OWN_FEATURES:OWN_FEATURES + GOAL_FEATURES * n].reshape(6, n, n, GOAL_FEATURES)
+    np.testing.assert_array_equal(goals[..., 2:], raw_goals[..., 2:])
+    np.testing.assert_array_equal(body[..., [0, 1, 2, 3, 6]], raw[..., [0, 1, 2, 3, 6]])
+    robot_start = OWN_FEATURES + GOAL_FEATURES * n
+    obstacle_start = robot_start + ROBOT_FEATURES * (n - 1)
+    xs = [4] + [robot_start + ROBOT_FEATURES * m + d for m in range(n - 1) for d in (0, 2)]
+    xs += [obstacle_start + OBSTACLE_FEATURES * j for j in range(k)]
+    for x in xs:  # own velocity, teammates' offsets and relative velocities, obstacle offsets
+        np.testing.assert_allclose(np.hypot(body[..., x], body[..., x + 1]), np.hypot(raw[..., x], raw[..., x + 1]),
+                                   atol=1e-6)
+        assert np.abs(body[..., x] - raw[..., x]).max() > 1e-3  # really rotated, not copied
+
+
+def test_a_body_frame_checkpoint_acts_as_its_trainer_and_differs_from_the_world_frame(tmp_path) -> None:
+    """``frame: body`` is part of the network: the checkpoint policy acts exactly as the trainer's actors do
+    on the same observations, and the same weights read in the world frame act differently."""
+    from toolkit import train
+    from toolkit.checkpoint import load_checkpoint
+    from toolkit.maddpg import build_actor
+
+    out = tmp_path / "body"
+    assert train.main(["marl-rvo", "--dynamics", "unicycle", "--out", str(out), *TINY_CLI,
+                       "--set", "frame=body", "--set", "critic=team"]) == 0
+    checkpoint = load_checkpoint(out / "latest")
+    config = MADDPGConfig.from_dict(checkpoint.meta["algo"])
+    assert config.frame == "body"
+    world = World(WorldConfig(robots=3, obstacles=3, dynamics="unicycle"), num_envs=4, seed=1)
+    world.reset(seed=1)
+    policy = make_policy("marl-rvo", checkpoint=out / "latest")
+    policy.reset(world, np.arange(4))
+    state = {name[len("actors."):]: t for name, t in checkpoint.model.items() if name.startswith("actors.")}
+    obs = torch.as_tensor(world.observations())
+    actors = {}
+    for frame in ("body", "world"):
+        actors[frame] = build_actor(3, world.obs_dim, world.action_dim, dataclasses.replace(config, frame=frame))
+        actors[frame].load_state_dict(state)
+    with torch.no_grad():
+        body_actions, world_actions = (actors[f](obs)[0].numpy() for f in ("body", "world"))
+    np.testing.assert_allclose(policy.act(world), body_actions, atol=1e-6)
+    assert np.abs(body_actions - world_actions).max() > 1e-4
+    with pytest.raises(ValueError, match="frame: unknown 'robot'"):
+        MADDPGConfig(frame="robot")

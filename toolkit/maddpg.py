@@ -26,6 +26,12 @@ Networks (``network``):
   ``critic: team`` the MLP actors train against one team critic ``Q(o, a)`` instead (as the ``"set"``
   pair does): one critic pass instead of ``N``, and the actor step reads every robot's current action.
 
+Frame (``frame``): the networks read the world's observation as it is (``"world"``) or with every offset and
+velocity rotated into the robot's own heading (``"body"``, ``toolkit/networks.py`` ``to_body_frame``). The
+unicycle's actions are body-frame (forward force, torque), and in the world frame its MLP must learn the
+rotation itself (docs/TUNING.md, session 7). The rotation is a parameter-free pre-hook of each network, so a
+checkpoint runs in its frame wherever it is loaded.
+
 Training signal: the world's team reward (the paper's ``r_D``, ``r_r``, ``r_C``, plus the sparse success
 bonus and collision penalty when enabled) and the terms of ``toolkit/rewards.py`` (``reward_signal``:
 ``"nearest"`` is assignment-free and the same for every robot, the paper's principle; ``"assignment"`` is
@@ -64,7 +70,7 @@ import torch.nn as nn
 from envs.config import WorldConfig
 from envs.world import World
 from toolkit.dataclass_io import DictConfig
-from toolkit.networks import Entities, SetActor, SetCritic, mlp
+from toolkit.networks import FRAMES, Entities, SetActor, SetCritic, mlp, read_in_frame, to_body_frame
 from toolkit.rewards import ASSIGNMENT_FREE, SIGNALS, TrainingSignal
 
 NETWORKS: tuple[str, ...] = ("set", "mlp")
@@ -88,6 +94,7 @@ class MADDPGConfig(DictConfig):
     buffer_size: int = 100_000  # transitions, *paper*
     batch_size: int = 1024  # *paper*
     network: str = "mlp"  # "mlp" (*paper*: 2-layer MLPs) or "set" (size-agnostic, toolkit/networks.py)
+    frame: str = "world"  # networks read offsets/velocities in the "world" frame or the robot's "body" frame
     hidden: int = 128  # units per hidden layer (*paper*: 2-layer MLP, size not given; *ref* 64)
     heads: int = 4  # attention heads of the "set" actor
     actor_lr: float = 1e-3  # Adam (*paper*); *ref* 1e-2
@@ -145,6 +152,8 @@ class MADDPGConfig(DictConfig):
                      "shaping_precision"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
+        if self.frame not in FRAMES:
+            raise ValueError(f"frame: unknown {self.frame!r}; valid: {list(FRAMES)}")
         if self.network not in NETWORKS:
             raise ValueError(f"network: unknown {self.network!r}; valid: {list(NETWORKS)}")
         if self.reward_signal not in SIGNALS:
@@ -265,16 +274,18 @@ class TeamCritic(nn.Module):
 def build_actor(robots: int, obs_dim: int, action_dim: int, config: MADDPGConfig) -> nn.Module:
     """The configured actor: ``forward(obs (b, N, obs_dim)) -> (actions, pre_tanh)``, both ``(b, N, A)``."""
     if config.network == "set":
-        return SetActor(action_dim, config.hidden, config.heads)
-    return Actors(robots, obs_dim, action_dim, config.hidden, config.share_parameters)
+        return read_in_frame(SetActor(action_dim, config.hidden, config.heads), config.frame)
+    return read_in_frame(Actors(robots, obs_dim, action_dim, config.hidden, config.share_parameters), config.frame)
 
 
 def build_critic(robots: int, obs_dim: int, action_dim: int, config: MADDPGConfig) -> nn.Module:
     if config.network == "set":
-        return SetCritic(action_dim, config.hidden)
-    if config.critic == "team":
-        return TeamCritic(robots, obs_dim, action_dim, config.hidden)
-    return Critics(robots, obs_dim, action_dim, config.hidden, config.share_parameters)
+        critic: nn.Module = SetCritic(action_dim, config.hidden)
+    elif config.critic == "team":
+        critic = TeamCritic(robots, obs_dim, action_dim, config.hidden)
+    else:
+        critic = Critics(robots, obs_dim, action_dim, config.hidden, config.share_parameters)
+    return read_in_frame(critic, config.frame)
 
 
 def member_networks(module: nn.Module) -> list[nn.Module]:
@@ -376,7 +387,9 @@ class MADDPG(nn.Module):
     def inputs(self, obs: torch.Tensor) -> Any:
         """What the networks read: the observation itself, or (``"set"``) its entities, split once and shared
         by every network that reads the same observations in an update."""
-        return Entities(obs) if self.entity_inputs else obs
+        if not self.entity_inputs:
+            return obs  # the networks' pre-hooks rotate it when frame is "body"
+        return Entities(to_body_frame(obs) if self.config.frame == "body" else obs)
 
     def bellman_targets(self, batch: Batch, next_inputs: Any = None) -> torch.Tensor:
         """``y = r + gamma (1 - done) Q'(o', mu'(o'))``, ``(b, 1)`` (team critic) or ``(b, N)``."""

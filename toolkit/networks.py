@@ -21,12 +21,69 @@ observation's robot axis and ``K`` follows from its width.
 
 from __future__ import annotations
 
+import functools
+
 import torch
 import torch.nn as nn
 
 from envs.observation import GOAL_FEATURES, OBSTACLE_FEATURES, OWN_FEATURES, ROBOT_FEATURES
 
 NO_TEAMMATE = 2.0  # m, the "nearest sensed teammate's distance to the goal" when no teammate is sensed
+
+
+FRAMES = ("world", "body")  # the frame in which the networks read offsets and velocities
+
+
+def _vector_columns(robots: int, width: int) -> tuple[list[int], list[int]]:
+    """Columns of the x and y components of every world-frame vector of an observation (the own velocity,
+    goal offsets, teammates' offsets and relative velocities, obstacle offsets; layout in
+    ``envs/observation.py``). The own position and heading stay world-frame (the walls are)."""
+    robot_start = OWN_FEATURES + GOAL_FEATURES * robots
+    obstacle_start = robot_start + ROBOT_FEATURES * (robots - 1)
+    xs = [4] + [OWN_FEATURES + GOAL_FEATURES * m for m in range(robots)]
+    for m in range(robots - 1):
+        xs += [robot_start + ROBOT_FEATURES * m, robot_start + ROBOT_FEATURES * m + 2]
+    xs += list(range(obstacle_start, width, OBSTACLE_FEATURES))
+    return xs, [x + 1 for x in xs]
+
+
+@functools.lru_cache(maxsize=32)
+def _rotation_operands(robots: int, width: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """``mask (width,)``: 1 on every vector component; ``perpendicular (width, width)``: maps each vector
+    ``(x, y)`` to ``(y, -x)`` and every other column to 0."""
+    xs, ys = _vector_columns(robots, width)
+    mask = torch.zeros(width)
+    mask[xs + ys] = 1.0
+    perpendicular = torch.zeros(width, width)
+    perpendicular[ys, xs] = 1.0  # column x of the output reads +y
+    perpendicular[xs, ys] = -1.0  # column y reads -x
+    return mask, perpendicular
+
+
+def to_body_frame(obs: torch.Tensor) -> torch.Tensor:
+    """Per-robot observations ``(..., N, obs_dim)`` with every offset and velocity rotated into the robot's
+    own frame (x along its heading): ``(c x + s y, c y - s x)`` for heading ``(c, s)`` = columns 2, 3.
+
+    A unicycle's actions (forward force, torque) are body-frame, so a body-frame goal offset reads as
+    "ahead / to the left" directly; in the world frame an MLP must learn that product of inputs itself.
+    Zero (unsensed) slots stay zero. A pure function of the observation (no parameters): one small matmul
+    and two elementwise products."""
+    mask, perpendicular = _rotation_operands(obs.shape[-2], obs.shape[-1])
+    mask, perpendicular = mask.to(obs.dtype), perpendicular.to(obs.dtype)
+    c, s = obs[..., 2:3], obs[..., 3:4]
+    return obs * (1.0 + mask * (c - 1.0)) + (obs @ perpendicular) * (mask * s)
+
+
+def read_in_frame(net: nn.Module, frame: str) -> nn.Module:
+    """``net`` reading its first input (an observation tensor) in ``frame``; ``"body"`` rotates it with
+    ``to_body_frame`` in a forward pre-hook, so the network's parameters and state-dict keys are unchanged.
+    Already-split ``Entities`` pass through (``MADDPG.inputs`` rotates before splitting)."""
+    if frame not in FRAMES:
+        raise ValueError(f"frame: unknown {frame!r}; valid: {list(FRAMES)}")
+    if frame == "body":
+        net.register_forward_pre_hook(
+            lambda _module, args: (to_body_frame(args[0]),) + args[1:] if isinstance(args[0], torch.Tensor) else None)
+    return net
 
 
 def mlp(in_dim: int, hidden: int, out_dim: int, layers: int = 2) -> nn.Sequential:

@@ -27,6 +27,7 @@ algo:                       # MADDPGConfig (toolkit/maddpg.py)
   buffer_size: 1000000      # paper 1e5; 1e6 learned clearly better
   batch_size: 256           # paper 1024; 256 gives ~3x more updates per second
   network: mlp              # the paper's 2-layer MLPs; "set" (size-agnostic) learned slower here (docs/TUNING.md)
+  frame: world              # offsets/velocities as observed; "body" rotates them into each robot's heading (unicycle)
   hidden: 64                # units per hidden layer
   share_parameters: true    # one actor and one critic for all robots (+ a robot one-hot)
   heads: 4                  # attention heads of the "set" actor
