@@ -106,6 +106,7 @@ class MADDPGConfig(DictConfig):
     shaping_weight: float = 0.0  # potential-based shaping on reward_signal's potential; 0 = off
     dense_weight: float = 0.0  # NOT potential-based: + dense_weight * reward_signal's terms of s' per step
     shaping_precision: float = 0.0  # weight of the near-goal well in the signal (toolkit/rewards.py)
+    heading_range: float = 0.0  # m: the signal's heading error weighs exp(-d / heading_range); 0 = full weight
     dense_per_robot: bool = False  # "assignment" only: critic n's dense term is robot n's own share (B, N)
     noise_start: float = 0.3  # Gaussian exploration std on actions in [-1, 1]
     noise_end: float = 0.05
@@ -149,7 +150,7 @@ class MADDPGConfig(DictConfig):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}: must be > 0, got {getattr(self, name)}")
         for name in ("noise_start", "noise_end", "actor_reg", "learning_starts", "shaping_weight", "dense_weight",
-                     "shaping_precision"):
+                     "shaping_precision", "heading_range"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
         if self.frame not in FRAMES:
@@ -187,7 +188,7 @@ class MADDPGConfig(DictConfig):
     @property
     def training_signal(self) -> TrainingSignal:
         return TrainingSignal(self.reward_signal, self.shaping_weight, self.dense_weight, self.shaping_precision,
-                              self.dense_per_robot, self.gamma)
+                              self.dense_per_robot, self.gamma, self.heading_range)
 
     @property
     def assignment_free(self) -> bool:
