@@ -557,3 +557,66 @@ def test_a_body_frame_checkpoint_acts_as_its_trainer_and_differs_from_the_world_
     assert np.abs(body_actions - world_actions).max() > 1e-4
     with pytest.raises(ValueError, match="frame: unknown 'robot'"):
         MADDPGConfig(frame="robot")
+
+
+# --- n-step targets ------------------------------------------------------------------------------------
+def test_n_step_window_emits_every_step_once_with_its_discounted_rewards() -> None:
+    """Against a brute force over each environment's own sequence: every step becomes exactly one transition,
+    with the rewards of its next ``k = min(n, steps left in its episode)`` steps, ``gamma^k``, the
+    ``next_obs`` of its last step and ``done`` only when that last step terminated the episode."""
+    from toolkit.maddpg import NStepWindow
+
+    n, gamma, b, steps = 3, 0.9, 4, 40
+    rng = np.random.default_rng(0)
+    window = NStepWindow(n, gamma, b)
+    obs = rng.standard_normal((steps, b, 2, 5)).astype(np.float32)  # (t, B, N, D); the step id is in [..., 0, 0]
+    obs[:, :, 0, 0] = np.arange(steps)[:, None] + 1000 * np.arange(b)
+    actions, rewards = rng.uniform(-1, 1, (steps, b, 2, 3)), rng.standard_normal((steps, b))
+    next_obs = obs + 0.5
+    terminated = rng.random((steps, b)) < 0.08
+    truncated = ~terminated & (rng.random((steps, b)) < 0.08)
+    emitted = []
+    for t in range(steps):
+        out = window.push(obs[t], actions[t], rewards[t], next_obs[t], terminated[t], terminated[t] | truncated[t])
+        emitted += [tuple(column[i] for column in out) for i in range(len(out[0]))]
+    ended = terminated | truncated
+    expected = {}
+    for e in range(b):
+        for s in range(steps):
+            last = next((u for u in range(s, min(s + n, steps)) if ended[u, e]), None)
+            k = n if last is None else last - s + 1
+            if s + k > steps:
+                continue  # still pending at the end of the sequence
+            u = s + k - 1
+            expected[obs[s, e, 0, 0]] = (sum(gamma ** j * rewards[s + j, e] for j in range(k)), next_obs[u, e],
+                                         terminated[u, e] and last is not None, gamma ** k, actions[s, e])
+    assert len(emitted) == len(expected) > steps  # each step once (and many of them)
+    assert len({float(o[0, 0]) for o, *_ in emitted}) == len(emitted)
+    for o, a, r, nxt, done, discount in emitted:
+        want = expected[o[0, 0]]
+        assert np.isclose(r, want[0]) and np.array_equal(nxt, want[1]) and bool(done) == want[2]
+        assert np.isclose(discount, want[3]) and np.array_equal(a, want[4])
+    assert {round(float(d), 6) for *_, d in emitted} == {round(gamma ** k, 6) for k in (1, 2, 3)}
+
+
+def test_n_step_targets_use_the_stored_discount_and_one_step_is_unchanged() -> None:
+    agent, batch = small_agent(share=True), random_batch(32)
+    one_step = agent.bellman_targets(batch)
+    agent.config = dataclasses.replace(agent.config, n_step=3)
+    with_discounts = dataclasses.replace(batch, discounts=torch.full((32,), 0.95 ** 3))
+    three = agent.bellman_targets(with_discounts)
+    q_next = (one_step - batch.rewards[:, None]) / 0.95  # gamma (1 - done) Q' of the one-step target, over gamma
+    assert torch.allclose(three, batch.rewards[:, None] + 0.95 ** 3 * q_next, atol=1e-5)
+    with pytest.raises(ValueError, match="n_step"):
+        MADDPGConfig(n_step=0)
+
+
+def test_n_step_trainer_fills_the_buffer_with_every_transition() -> None:
+    trainer = MADDPGTrainer(MADDPGConfig(hidden=16, num_envs=4, buffer_size=4000, n_step=3, learning_starts=10_000),
+                            WorldConfig(robots=2, obstacles=1, episode_length=10))
+    for _ in range(25):
+        trainer.train_step()
+    # episodes of at most 10 steps: after 25 steps every env has emitted all but its last <= 2 pending steps
+    assert 25 * 4 - 4 * 2 <= trainer.buffer.size <= 25 * 4
+    discounts = trainer.buffer.discounts[:trainer.buffer.size]
+    assert torch.isclose(discounts, torch.tensor(0.95 ** 3)).float().mean() > 0.5

@@ -45,6 +45,10 @@ Design choices (documented here once):
   the action the actor actually outputs, and ``grad_a Q`` is the gradient the actor needs. This is why the
   sigmoid projection matters: it keeps that transition smooth in ``a``.
 - ``done`` is ``terminated`` only (all goals covered). Truncation at ``episode_length`` bootstraps.
+- ``n_step > 1``: each stored transition carries the discounted sum of the next ``k <= n`` rewards of its
+  episode and ``gamma^k`` (``NStepWindow``), and the target bootstraps at that discount. A torque acts on
+  the unicycle's position only two steps later (torque -> turn rate -> heading -> motion), which a
+  one-step target must propagate through the critic's own estimates.
 - Timesteps count environment transitions (one batched world step of ``B`` envs = ``B`` timesteps), like
   SB3. ``learning_starts`` and the exploration schedule count the same.
 - Exploration: uniform random actions until ``learning_starts`` transitions are stored, then Gaussian
@@ -91,6 +95,7 @@ class MADDPGConfig(DictConfig):
     label: ClassVar[str] = "MADDPG"
 
     gamma: float = 0.95  # *paper*
+    n_step: int = 1  # steps of reward in each TD target (1 = the one-step target, *paper*)
     buffer_size: int = 100_000  # transitions, *paper*
     batch_size: int = 1024  # *paper*
     network: str = "mlp"  # "mlp" (*paper*: 2-layer MLPs) or "set" (size-agnostic, toolkit/networks.py)
@@ -138,7 +143,7 @@ class MADDPGConfig(DictConfig):
 
     def __post_init__(self) -> None:
         for name in ("buffer_size", "batch_size", "hidden", "heads", "train_every", "updates_per_step", "num_envs",
-                     "torch_threads"):
+                     "torch_threads", "n_step"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"{name}: must be an int >= 1, got {value!r}")
@@ -309,6 +314,7 @@ class Batch:
     rewards: torch.Tensor  # (b,) team reward
     next_obs: torch.Tensor  # (b, N, obs_dim)
     dones: torch.Tensor  # (b,) 1.0 where terminated (not truncated)
+    discounts: torch.Tensor | None = None  # (b,) gamma^k of the k rewards summed (n-step); None = gamma
 
 
 class ReplayBuffer:
@@ -321,10 +327,12 @@ class ReplayBuffer:
         self.rewards = torch.zeros((capacity, robots) if per_robot_rewards else (capacity,))  # (b,) team or (b, N)
         self.next_obs = torch.zeros(capacity, robots, obs_dim)
         self.dones = torch.zeros(capacity)
+        self.discounts = torch.zeros(capacity)
 
     def add(self, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray, next_obs: np.ndarray,
-            dones: np.ndarray) -> None:
-        """Store ``B`` transitions (arrays with the batch axis first)."""
+            dones: np.ndarray, discounts: np.ndarray | float = 0.0) -> None:
+        """Store ``B`` transitions (arrays with the batch axis first; ``discounts`` ``(B,)``: the n-step
+        ``gamma^k`` of each, unused by one-step targets)."""
         count = obs.shape[0]
         index = (self.position + torch.arange(count)) % self.capacity
         self.obs[index] = torch.as_tensor(obs, dtype=torch.float32)
@@ -332,24 +340,73 @@ class ReplayBuffer:
         self.rewards[index] = torch.as_tensor(rewards, dtype=torch.float32)
         self.next_obs[index] = torch.as_tensor(next_obs, dtype=torch.float32)
         self.dones[index] = torch.as_tensor(dones, dtype=torch.float32)
+        self.discounts[index] = torch.as_tensor(discounts, dtype=torch.float32)
         self.position = int((self.position + count) % self.capacity)
         self.size = min(self.size + count, self.capacity)
 
     def sample(self, batch_size: int, generator: torch.Generator) -> Batch:
         index = torch.randint(0, self.size, (batch_size,), generator=generator)
-        return Batch(self.obs[index], self.actions[index], self.rewards[index], self.next_obs[index], self.dones[index])
+        return Batch(self.obs[index], self.actions[index], self.rewards[index], self.next_obs[index], self.dones[index],
+                     self.discounts[index])
 
     def state_dict(self) -> dict[str, torch.Tensor]:
         n = self.size
         return {"obs": self.obs[:n], "actions": self.actions[:n], "rewards": self.rewards[:n],
-                "next_obs": self.next_obs[:n], "dones": self.dones[:n],
+                "next_obs": self.next_obs[:n], "dones": self.dones[:n], "discounts": self.discounts[:n],
                 "position": torch.tensor(self.position)}
 
     def load_state_dict(self, state: Mapping[str, torch.Tensor]) -> None:
         n = min(state["obs"].shape[0], self.capacity)
         for name in ("obs", "actions", "rewards", "next_obs", "dones"):
             getattr(self, name)[:n] = state[name][:n]
+        if "discounts" in state:  # (replays saved before n-step targets have none: one-step transitions)
+            self.discounts[:n] = state["discounts"][:n]
         self.size, self.position = n, int(state["position"]) % self.capacity
+
+
+class NStepWindow:
+    """The last ``n`` batched steps of every environment, turned into ``n``-step transitions.
+
+    ``push`` takes one batched step (``B`` environments in lockstep) and returns the transitions that are
+    complete, as ``ReplayBuffer.add`` arguments: each environment's step ``t - n + 1`` once its episode
+    has ``n`` steps (``n`` rewards summed with ``gamma^j``, bootstrapped from this step's ``next_obs`` at
+    ``gamma^n``), and, when an episode ends (terminated or truncated), every step of it still pending
+    (``k < n`` rewards, ``gamma^k``; ``done`` is the termination, so a truncated end still bootstraps).
+    The window is not checkpointed: a resumed run starts it empty.
+    """
+
+    def __init__(self, n: int, gamma: float, num_envs: int) -> None:
+        self.n, self.gamma = n, gamma
+        self.lengths = np.zeros(num_envs, dtype=np.int64)  # steps of each env's episode in the window (<= n)
+        self.slots: dict[str, np.ndarray] = {}  # "obs", "actions", "rewards": (n, B, ...) rings
+        self.t = 0
+
+    def push(self, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray, next_obs: np.ndarray,
+             terminated: np.ndarray, ended: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Store step ``t``; return ``(obs, actions, rewards, next_obs, dones, discounts)`` of the completed ones."""
+        n, slot = self.n, self.t % self.n
+        for name, value in (("obs", obs), ("actions", actions), ("rewards", rewards)):
+            if name not in self.slots:
+                self.slots[name] = np.zeros((n,) + np.shape(value), dtype=np.asarray(value).dtype)
+            self.slots[name][slot] = value
+        self.lengths = np.minimum(self.lengths + 1, n)
+        groups = [(np.flatnonzero(self.lengths == n), n - 1)]  # lag n - 1: a full window
+        groups += [(np.flatnonzero(ended & (self.lengths > lag)), lag) for lag in range(n - 1)]  # ends: the rest
+        parts: list[tuple[np.ndarray, ...]] = []
+        for ids, lag in groups:
+            if not ids.size:
+                continue
+            start = (self.t - lag) % n
+            returns = sum(self.gamma ** j * self.slots["rewards"][(self.t - lag + j) % n][ids] for j in range(lag + 1))
+            parts.append((self.slots["obs"][start][ids], self.slots["actions"][start][ids], returns, next_obs[ids],
+                          terminated[ids], np.full(ids.size, self.gamma ** (lag + 1))))
+        self.lengths[ended] = 0
+        self.t += 1
+        if not parts:
+            empty = (self.slots["obs"][:0, 0], self.slots["actions"][:0, 0], self.slots["rewards"][:0, 0],
+                     next_obs[:0], terminated[:0], np.zeros(0))
+            return empty
+        return tuple(np.concatenate(column) for column in zip(*parts))
 
 
 def clip_per_network(nets: list[nn.Module], max_norm: float) -> torch.Tensor:
@@ -393,14 +450,17 @@ class MADDPG(nn.Module):
         return Entities(to_body_frame(obs) if self.config.frame == "body" else obs)
 
     def bellman_targets(self, batch: Batch, next_inputs: Any = None) -> torch.Tensor:
-        """``y = r + gamma (1 - done) Q'(o', mu'(o'))``, ``(b, 1)`` (team critic) or ``(b, N)``."""
+        """``y = r + gamma (1 - done) Q'(o', mu'(o'))``, ``(b, 1)`` (team critic) or ``(b, N)``; with ``n_step > 1``
+        ``r`` is the discounted sum of up to ``n`` rewards and ``gamma`` is ``batch.discounts`` (``gamma^k``)."""
         c = self.config
         with torch.no_grad():
             next_inputs = self.inputs(batch.next_obs) if next_inputs is None else next_inputs
             next_actions, _ = self.target_actors(next_inputs)
             q_next = self.q_values(self.target_critics, next_inputs, next_actions)
             rewards = batch.rewards if batch.rewards.dim() == 2 else batch.rewards[:, None]
-            return rewards + c.gamma * (1.0 - batch.dones[:, None]) * q_next
+            if c.n_step == 1:
+                return rewards + c.gamma * (1.0 - batch.dones[:, None]) * q_next
+            return rewards + batch.discounts[:, None] * (1.0 - batch.dones[:, None]) * q_next
 
     def critic_loss(self, batch: Batch, targets: torch.Tensor | None = None, inputs: Any = None) -> torch.Tensor:
         """Sum over critics of each one's mean squared Bellman error."""
@@ -488,6 +548,7 @@ class MADDPGTrainer:
         self.signal = config.training_signal
         self.buffer = ReplayBuffer(config.buffer_size, world_config.robots, self.world.obs_dim, self.world.action_dim,
                                    per_robot_rewards=config.per_robot_rewards)
+        self.window = NStepWindow(config.n_step, config.gamma, config.num_envs) if config.n_step > 1 else None
         self.steps = 0  # environment transitions collected
         self.total_timesteps = 0
         self.obs = self.world.reset()
@@ -538,7 +599,11 @@ class MADDPGTrainer:
         before = self.signal.before(self.world)
         result = self.world.step(actions)
         rewards = self.signal.rewards(self.world, result.rewards, result.terminated, before)
-        self.buffer.add(self.obs, actions, rewards, result.observations, result.terminated)
+        if self.window is None:
+            self.buffer.add(self.obs, actions, rewards, result.observations, result.terminated)
+        else:
+            self.buffer.add(*self.window.push(self.obs, actions, rewards, result.observations, result.terminated,
+                                              result.terminated | result.truncated))
         return result
 
     def collect(self) -> None:
