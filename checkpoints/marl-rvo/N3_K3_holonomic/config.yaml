@@ -2,7 +2,7 @@ method: marl-rvo
 algorithm: maddpg
 train_safety: sigmoid
 eval_safety: min
-timesteps: 80000000
+timesteps: 5245952
 eval_every: 250000
 eval_episodes: 200
 eval_seed: 20000
@@ -23,7 +23,9 @@ algo:
   buffer_size: 1000000
   batch_size: 256
   network: mlp
+  frame: world
   hidden: 64
+  share_parameters: true
   heads: 4
   actor_lr: 0.001
   critic_lr: 0.001
@@ -34,6 +36,7 @@ algo:
   shaping_weight: 1.0
   dense_weight: 1.0
   shaping_precision: 1.0
+  heading_range: 0.0
   noise_start: 0.3
   noise_end: 0.15
   exploration_fraction: 0.1
@@ -44,4 +47,5 @@ algo:
   save_replay: false
   torch_threads: 1
   seed: 0
-  share_parameters: true
+  critic: team
+  n_step: 3
