@@ -23,6 +23,7 @@ algo:
   buffer_size: 1000000
   batch_size: 256
   network: mlp
+  frame: world
   hidden: 64
   share_parameters: true
   heads: 4
@@ -35,6 +36,7 @@ algo:
   shaping_weight: 1.0
   dense_weight: 1.0
   shaping_precision: 1.0
+  heading_range: 0.0
   noise_start: 0.3
   noise_end: 0.15
   exploration_fraction: 0.1
@@ -46,3 +48,4 @@ algo:
   torch_threads: 1
   seed: 0
   critic: team
+  n_step: 3
