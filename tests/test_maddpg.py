@@ -305,34 +305,10 @@ def test_chamfer_signal_is_both_sides_nearest_costs_and_relabeling_invariant() -
     assert rewards.potential(moved, "chamfer")[0] > rewards.potential(world, "chamfer")[0]
 
 
-def test_heading_range_gates_the_heading_error_by_distance_and_keeps_the_optimum() -> None:
-    """A unicycle 1 m from a goal pays (almost) nothing for its heading under a 0.1 m gate, the full cosine
-    distance without it; on the goal the gate is 1, so only the goal pose with the goal heading costs 0."""
-    goal = np.array([[[0.5, 0.0, 0.0], [-0.5, 0.6, 0.0]]])  # (x, y, heading): both face +x
-    config = WorldConfig(robots=2, obstacles=0, dynamics="unicycle")
-
-    def world_at(starts: list, headings: list) -> World:
-        w = World(config, num_envs=1, seed=0)
-        w.reset(scenarios=Scenario(np.array([starts], float), np.array([headings], float), goal, np.zeros((1, 0, 2)),
-                                   np.zeros((1, 0))))
-        return w
-
-    facing_away = world_at([[-0.5, 0.0], [-0.5, 0.6]], [np.pi, 0.0])  # robot 0 1 m from goal 0, heading error pi
-    full, gated = rewards.pair_costs(facing_away), rewards.pair_costs(facing_away, heading_range=0.1)
-    assert np.isclose(full[0, 0, 0], 1.0 + 2.0) and np.isclose(gated[0, 0, 0], 1.0 + 2.0 * np.exp(-10.0))
-    assert np.isclose(gated[0, 1, 1], full[0, 1, 1])  # on its goal with its heading: 0 either way
-    assert np.isclose(gated[0, 1, 1], 0.0)
-    on_goal_wrong_heading = world_at([[0.5, 0.0], [-0.5, 0.6]], [np.pi / 2, 0.0])
-    assert np.isclose(rewards.pair_costs(on_goal_wrong_heading, heading_range=0.1)[0, 0, 0], 1.0)  # gate = 1
-    assert rewards.nearest_terms(facing_away, heading_range=0.1).sum() > rewards.nearest_terms(facing_away).sum()
-    with pytest.raises(ValueError, match="heading_range"):
-        MADDPGConfig(heading_range=-0.1)
-
-
 def test_retired_options_load_at_their_only_value_and_are_refused_otherwise() -> None:
     old = {"goal_order": "global", "effort_weight": 0.0, "target_noise": 0.0, "policy_delay": 1, "reward_scale": 1.0,
            "shaping_per_robot": False, "goal_fine_scale": 0.0, "target_noise_clip": 0.5, "shaping_potential": "assignment",
-           "dense_weight": 1.0, "dense_per_robot": True, "hidden": 64}
+           "dense_weight": 1.0, "dense_per_robot": True, "hidden": 64, "heading_range": 0.0}
     config = MADDPGConfig.from_dict(old)
     assert config.reward_signal == "assignment" and config.network == "mlp"
     with pytest.raises(ValueError, match="goal_order"):
@@ -528,9 +504,9 @@ def test_body_frame_rotates_every_offset_and_velocity_into_the_robots_heading() 
         assert np.abs(body[..., x] - raw[..., x]).max() > 1e-3  # really rotated, not copied
 
 
-def test_a_body_frame_checkpoint_acts_as_its_trainer_and_differs_from_the_world_frame(tmp_path) -> None:
-    """``frame: body`` is part of the network: the checkpoint policy acts exactly as the trainer's actors do
-    on the same observations, and the same weights read in the world frame act differently."""
+def test_a_body_frame_checkpoint_acts_in_the_body_frame_and_differs_from_the_world_frame(tmp_path) -> None:
+    """``frame: body`` is part of the network: the checkpoint policy acts exactly as a body-frame actor built
+    from the checkpoint's weights, and the same weights read in the world frame act differently."""
     from toolkit import train
     from toolkit.checkpoint import load_checkpoint
     from toolkit.maddpg import build_actor

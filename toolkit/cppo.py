@@ -57,11 +57,10 @@ class CPPOConfig(DictConfig):
     shaping_weight: float = 0.0
     dense_weight: float = 0.0
     shaping_precision: float = 0.0
-    heading_range: float = 0.0
 
     def __post_init__(self) -> None:
         self.training_signal  # validates reward_signal
-        for name in ("shaping_weight", "dense_weight", "shaping_precision", "heading_range"):
+        for name in ("shaping_weight", "dense_weight", "shaping_precision"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
         if self.activation not in ACTIVATIONS:
@@ -78,7 +77,7 @@ class CPPOConfig(DictConfig):
     def training_signal(self) -> TrainingSignal:
         """One team reward (C-PPO is centralized), so only the team terms: no per-robot split."""
         return TrainingSignal(self.reward_signal, self.shaping_weight, self.dense_weight, self.shaping_precision,
-                              False, self.gamma, self.heading_range)
+                              False, self.gamma)
 
     def policy_kwargs(self) -> dict[str, Any]:
         return {"net_arch": {"pi": list(self.net_arch), "vf": list(self.net_arch)},

@@ -58,7 +58,8 @@ Design choices (documented here once):
 - Update ratio: every ``train_every`` batched world steps, ``updates_per_step`` gradient rounds; one round
   samples one minibatch, updates the critic(s), then the actor(s), then soft-updates every target network.
 - Options that were tried and rejected (TD3 target smoothing and policy delay, per-robot goal ordering,
-  centimetre goal features, an effort penalty, per-robot shaping, a reward scale) are recorded in
+  centimetre goal features, an effort penalty, per-robot shaping, a reward scale, a distance gate on the
+  signal's heading error) are recorded in
   ``docs/TUNING.md``; old checkpoints that name them at their defaults still load (``MADDPGConfig.from_dict``).
 """
 
@@ -83,7 +84,7 @@ CRITICS: tuple[str, ...] = ("per-robot", "team")
 # naming one of them at this value loads; any other value is an error (the run cannot be reproduced).
 RETIRED_OPTIONS: dict[str, Any] = {"target_noise": 0.0, "target_noise_clip": 0.5, "policy_delay": 1,
                                    "goal_order": "global", "goal_fine_scale": 0.0, "effort_weight": 0.0,
-                                   "shaping_per_robot": False, "reward_scale": 1.0}
+                                   "shaping_per_robot": False, "reward_scale": 1.0, "heading_range": 0.0}
 RENAMED_OPTIONS: dict[str, str] = {"shaping_potential": "reward_signal"}
 
 
@@ -111,7 +112,6 @@ class MADDPGConfig(DictConfig):
     shaping_weight: float = 0.0  # potential-based shaping on reward_signal's potential; 0 = off
     dense_weight: float = 0.0  # NOT potential-based: + dense_weight * reward_signal's terms of s' per step
     shaping_precision: float = 0.0  # weight of the near-goal well in the signal (toolkit/rewards.py)
-    heading_range: float = 0.0  # m: the signal's heading error weighs exp(-d / heading_range); 0 = full weight
     dense_per_robot: bool = False  # "assignment" only: critic n's dense term is robot n's own share (B, N)
     noise_start: float = 0.3  # Gaussian exploration std on actions in [-1, 1]
     noise_end: float = 0.05
@@ -155,7 +155,7 @@ class MADDPGConfig(DictConfig):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}: must be > 0, got {getattr(self, name)}")
         for name in ("noise_start", "noise_end", "actor_reg", "learning_starts", "shaping_weight", "dense_weight",
-                     "shaping_precision", "heading_range"):
+                     "shaping_precision"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
         if self.frame not in FRAMES:
@@ -193,7 +193,7 @@ class MADDPGConfig(DictConfig):
     @property
     def training_signal(self) -> TrainingSignal:
         return TrainingSignal(self.reward_signal, self.shaping_weight, self.dense_weight, self.shaping_precision,
-                              self.dense_per_robot, self.gamma, self.heading_range)
+                              self.dense_per_robot, self.gamma)
 
     @property
     def assignment_free(self) -> bool:
@@ -392,20 +392,14 @@ class NStepWindow:
         self.lengths = np.minimum(self.lengths + 1, n)
         groups = [(np.flatnonzero(self.lengths == n), n - 1)]  # lag n - 1: a full window
         groups += [(np.flatnonzero(ended & (self.lengths > lag)), lag) for lag in range(n - 1)]  # ends: the rest
-        parts: list[tuple[np.ndarray, ...]] = []
+        parts = []  # one per lag, possibly empty (indexing and concatenation keep every shape)
         for ids, lag in groups:
-            if not ids.size:
-                continue
             start = (self.t - lag) % n
             returns = sum(self.gamma ** j * self.slots["rewards"][(self.t - lag + j) % n][ids] for j in range(lag + 1))
             parts.append((self.slots["obs"][start][ids], self.slots["actions"][start][ids], returns, next_obs[ids],
                           terminated[ids], np.full(ids.size, self.gamma ** (lag + 1))))
         self.lengths[ended] = 0
         self.t += 1
-        if not parts:
-            empty = (self.slots["obs"][:0, 0], self.slots["actions"][:0, 0], self.slots["rewards"][:0, 0],
-                     next_obs[:0], terminated[:0], np.zeros(0))
-            return empty
         return tuple(np.concatenate(column) for column in zip(*parts))
 
 

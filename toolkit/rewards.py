@@ -42,35 +42,25 @@ def _well(cost: np.ndarray, precision: float, epsilon: float) -> np.ndarray:
     return cost + precision * -np.expm1(-cost / epsilon) if precision else cost
 
 
-def pair_costs(world: World, heading_range: float = 0.0) -> np.ndarray:
-    """Coverage metric of every robot-goal pair, ``d_ij + D_c(i, j)``, ``(B, N robots, M goals)``.
-
-    ``heading_range > 0`` (m) gates the heading error by the distance, ``d_ij + D_c(i, j) exp(-d_ij /
-    heading_range)``: it still vanishes only on the goal with the goal's heading, but far from the goal
-    only the distance counts. A unicycle must face its direction of travel, so with the full-weight
-    heading term (up to 2, as much as the arena's half-diagonal) turning toward a goal often *raises*
-    the cost, and turning in place to match goal headings is what the signal rewards first."""
-    distances = world.goal_distances()
-    headings = world.heading_distances()
-    if heading_range:
-        headings = headings * np.exp(-distances / heading_range)
-    return distances + headings
+def pair_costs(world: World) -> np.ndarray:
+    """Coverage metric of every robot-goal pair, ``d_ij + D_c(i, j)``, ``(B, N robots, M goals)``."""
+    return world.goal_distances() + world.heading_distances()
 
 
-def goal_costs(world: World, heading_range: float = 0.0) -> np.ndarray:
+def goal_costs(world: World) -> np.ndarray:
     """Coverage metric of every goal's best robot, ``c_j = min_i (d_ij + D_c(i, j))``, ``(B, M)``."""
-    return pair_costs(world, heading_range).min(axis=1)
+    return pair_costs(world).min(axis=1)
 
 
-def nearest_terms(world: World, precision: float = 0.0, heading_range: float = 0.0) -> np.ndarray:
+def nearest_terms(world: World, precision: float = 0.0) -> np.ndarray:
     """Minus each goal's best-robot cost (plus well), ``(B, M)``; assignment-free, relabeling-invariant."""
-    return -_well(goal_costs(world, heading_range), precision, world.config.coverage_threshold)
+    return -_well(goal_costs(world), precision, world.config.coverage_threshold)
 
 
-def chamfer_terms(world: World, precision: float = 0.0, heading_range: float = 0.0) -> np.ndarray:
+def chamfer_terms(world: World, precision: float = 0.0) -> np.ndarray:
     """The goal-side terms of ``nearest_terms`` and minus each robot's cost to its best goal, ``(B, M + N)``;
     assignment-free and relabeling-invariant."""
-    cost = pair_costs(world, heading_range)
+    cost = pair_costs(world)
     return -_well(np.concatenate([cost.min(axis=1), cost.min(axis=2)], axis=1), precision,
                   world.config.coverage_threshold)
 
@@ -78,10 +68,10 @@ def chamfer_terms(world: World, precision: float = 0.0, heading_range: float = 0
 _PERMUTATIONS: dict[int, np.ndarray] = {}
 
 
-def assignment_terms(world: World, precision: float = 0.0, heading_range: float = 0.0) -> np.ndarray:
+def assignment_terms(world: World, precision: float = 0.0) -> np.ndarray:
     """Each robot's term ``(B, N)`` along the best (min-sum) robot-to-goal permutation, found by enumerating
     the ``N!`` permutations: minus its coverage metric (plus well) to the goal that permutation gives it."""
-    cost = pair_costs(world, heading_range)
+    cost = pair_costs(world)
     n = cost.shape[1]
     perms = _PERMUTATIONS.get(n)
     if perms is None:
@@ -95,9 +85,9 @@ TERMS: dict[str, Callable[..., np.ndarray]] = {"nearest": nearest_terms, "chamfe
                                                "assignment": assignment_terms}
 
 
-def potential(world: World, signal: str, precision: float = 0.0, heading_range: float = 0.0) -> np.ndarray:
+def potential(world: World, signal: str, precision: float = 0.0) -> np.ndarray:
     """Team potential ``Phi(s)`` ``(B,)``: the signal's terms summed."""
-    return TERMS[signal](world, precision, heading_range).sum(axis=1)
+    return TERMS[signal](world, precision).sum(axis=1)
 
 
 @dataclass(frozen=True)
@@ -107,7 +97,6 @@ class TrainingSignal:
     ``shaping_weight``: potential-based shaping on ``signal``'s potential (``Phi(terminal) = 0``).
     ``dense_weight``: ``signal``'s terms of the next state as a dense reward; with ``per_robot`` (only
     ``"assignment"``) critic ``n`` gets robot ``n``'s own term, so rewards are ``(B, N)``.
-    ``heading_range``: the distance gate of the heading error in the coverage metric (``pair_costs``).
     """
 
     signal: str = "nearest"
@@ -116,11 +105,8 @@ class TrainingSignal:
     precision: float = 0.0
     per_robot: bool = False
     gamma: float = 0.95
-    heading_range: float = 0.0
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.heading_range) and self.heading_range >= 0):
-            raise ValueError(f"heading_range: must be finite and >= 0 (m; 0 = no gate), got {self.heading_range!r}")
         if self.signal not in SIGNALS:
             raise ValueError(f"signal: unknown {self.signal!r}; valid: {list(SIGNALS)}")
         if self.per_robot and self.signal != "assignment":
@@ -137,14 +123,14 @@ class TrainingSignal:
 
     def before(self, world: World) -> np.ndarray | None:
         """``Phi(s)`` ``(B,)`` before the step (``None`` without shaping)."""
-        return potential(world, self.signal, self.precision, self.heading_range) if self.shaping_weight else None
+        return potential(world, self.signal, self.precision) if self.shaping_weight else None
 
     def rewards(self, world: World, team_reward: np.ndarray, terminated: np.ndarray,
                 before: np.ndarray | None) -> np.ndarray:
         """The stored reward after the step: ``(B,)`` team, or ``(B, N)`` with ``per_robot_rewards``."""
         if not self.active:
             return team_reward
-        terms = TERMS[self.signal](world, self.precision, self.heading_range)  # (B, M), (B, M + N) or (B, N)
+        terms = TERMS[self.signal](world, self.precision)  # (B, M), (B, M + N) or (B, N)
         rewards = team_reward.astype(np.float64)
         if self.shaping_weight:  # Phi(terminal) = 0 keeps the shaping policy-invariant in episodic tasks
             after = np.where(terminated, 0.0, terms.sum(axis=1))

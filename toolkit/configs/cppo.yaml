@@ -45,4 +45,3 @@ algo:                       # CPPOConfig (toolkit/cppo.py), SB3 PPO names
   shaping_weight: 1.0       # potential-based shaping on that signal
   dense_weight: 1.0         # the same signal as a dense team reward
   shaping_precision: 1.0    # weight of the near-goal well per goal
-  heading_range: 0.0        # m: the signal weighs heading errors by exp(-d / heading_range); 0 = everywhere

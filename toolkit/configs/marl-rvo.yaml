@@ -40,7 +40,6 @@ algo:                       # MADDPGConfig (toolkit/maddpg.py)
   shaping_weight: 1.0       # potential-based shaping on that sum (policy-invariant)
   dense_weight: 1.0         # the same sum as a dense team reward (every goal counts, not only the worst)
   shaping_precision: 1.0    # + a 1 - exp(-c / epsilon) well per goal: the last centimetres weigh more
-  heading_range: 0.0        # m: the signal weighs heading errors by exp(-d / heading_range); 0 = everywhere
   noise_start: 0.3          # Gaussian exploration std at the start (actions in [-1, 1])
   noise_end: 0.15           # exploration floor: robots keep exploring the last centimetres
   exploration_fraction: 0.1 # share of the run over which the std decays linearly
