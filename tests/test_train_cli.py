@@ -179,6 +179,34 @@ def test_ctrl_c_saves_the_latest_checkpoint_and_exits_cleanly(tmp_path: Path, mo
 
 
 @pytest.mark.slow
+def test_sigusr1_ends_the_run_early_with_its_held_out_test(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``kill -USR1`` mid-run: training stops at the next batched step, then the run finishes as at its time
+    limit (final validation, latest/, the held-out test of latest and best, results.json) and exits 0."""
+    import os
+    import signal
+
+    from toolkit.maddpg import MADDPGTrainer
+
+    original = MADDPGTrainer.train_step
+
+    def signalled(self: MADDPGTrainer) -> None:
+        if self.steps == 96:
+            os.kill(os.getpid(), signal.SIGUSR1)
+        original(self)
+
+    monkeypatch.setattr(MADDPGTrainer, "train_step", signalled)
+    handler = signal.getsignal(signal.SIGUSR1)
+    out = tmp_path / "run"
+    assert run("marl-rvo", out, 10_000) == 0
+    results = json.loads((out / "results.json").read_text())
+    assert results["steps"] == 104  # the step that was running when the signal came (8 envs a step)
+    assert results["test_latest"]["episodes"] == 4 and results["test_best"]["episodes"] == 4
+    assert [r["split"] for r in evaluations(out)][-2:] == ["test", "test"]
+    assert load_checkpoint(out / "latest").meta["steps"] == 104
+    assert signal.getsignal(signal.SIGUSR1) is handler  # handler restored
+
+
+@pytest.mark.slow
 def test_sigint_in_a_subprocess_saves_and_exits_with_130(tmp_path: Path) -> None:
     import signal
     import time

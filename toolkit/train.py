@@ -27,6 +27,8 @@ methods) to its config dataclass, its trainer class (the ``Trainer`` protocol, r
 checkpoint-backed policy. Adding a learner is its module, its YAML and one line of ``ALGORITHMS``.
 
 Ctrl-C (SIGINT) or SIGTERM: the latest checkpoint is saved and the command exits with status 130.
+SIGUSR1 (``kill -USR1 PID``): the run ends early as if its time limit had passed: the last validation, the
+``latest/`` checkpoint, the held-out test and ``results.json``, then status 0.
 ``--resume`` continues from ``DIR/latest`` with the saved configuration (``--set``, ``--timesteps`` and the
 evaluation flags may change it): networks, optimizer states, the step counter and the generators are
 restored. The replay buffer is restored only if it was saved (``algo.save_replay: true``); otherwise it
@@ -330,6 +332,7 @@ class Run:
         self.previous_wall = 0.0
         self.best: tuple[float, ...] | None = None
         self.last_eval: dict[str, Any] | None = None
+        self.finish_requested = False  # set by SIGUSR1: end as if the time limit had passed
         self._last_log_steps, self._last_log_time = 0, time.perf_counter()
 
     # bookkeeping files
@@ -459,8 +462,12 @@ class Run:
             t.finished.clear()
 
     # the loop
+    def request_finish(self, signum: int = 0, frame: Any = None) -> None:
+        """End the training loop at the next batched step, then finish normally (the SIGUSR1 handler)."""
+        self.finish_requested = True
+
     def train(self, time_limit_s: float | None) -> bool:
-        """Train to ``timesteps``; returns False if stopped by the time limit."""
+        """Train to ``timesteps``; returns False if stopped by the time limit or by ``request_finish``."""
         from tqdm import tqdm
 
         c = self.config
@@ -496,14 +503,16 @@ class Run:
                 self.save("latest", self.last_eval)
                 due["save"] = _next_multiple(steps, c["checkpoint_every"])
             if deadline is not None and time.perf_counter() > deadline:
-                raise TimeLimit
+                raise TimeLimit("time limit reached")
+            if self.finish_requested:
+                raise TimeLimit("finish requested (SIGUSR1)")
 
         try:
             validate_if_due(t.steps)  # a validation cut by Ctrl-C, at the step it was due
             t.learn(total, hook)
-        except TimeLimit:
+        except TimeLimit as stop:
             state["limited"] = True
-            self.say(f"time limit reached at step {t.steps} ({self.wall_time / 60:.1f} min)")
+            self.say(f"{stop} at step {t.steps} ({self.wall_time / 60:.1f} min)")
         finally:
             bar.close()
         return not state["limited"]
@@ -552,6 +561,7 @@ def main(argv: list[str] | None = None) -> int:
     command = "python -m toolkit.train " + shlex.join(argv)
     run = Run(config, out, command, progress=not args.no_progress)
     previous = signal.signal(signal.SIGTERM, _raise_interrupt) if _main_thread() else None
+    previous_usr1 = signal.signal(signal.SIGUSR1, run.request_finish) if _main_thread() else None
     try:
         if args.resume:
             try:
@@ -587,6 +597,8 @@ def main(argv: list[str] | None = None) -> int:
         run.close()
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+        if previous_usr1 is not None:
+            signal.signal(signal.SIGUSR1, previous_usr1)
 
 
 def _main_thread() -> bool:
