@@ -1,7 +1,7 @@
 algorithm: maddpg
 train_safety: none
 eval_safety: none
-timesteps: 60000000
+timesteps: 20000000
 eval_every: 250000
 eval_episodes: 200
 eval_seed: 20000
@@ -22,7 +22,9 @@ algo:
   buffer_size: 1000000
   batch_size: 256
   network: mlp
-  hidden: 32
+  frame: world
+  hidden: 64
+  share_parameters: true
   heads: 4
   actor_lr: 0.001
   critic_lr: 0.001
@@ -43,5 +45,6 @@ algo:
   save_replay: false
   torch_threads: 1
   seed: 0
-  share_parameters: true
+  critic: team
+  n_step: 3
 method: marl
