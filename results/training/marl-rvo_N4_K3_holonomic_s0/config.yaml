@@ -22,8 +22,10 @@ algo:
   gamma: 0.95
   buffer_size: 1000000
   batch_size: 256
-  network: set
-  hidden: 32
+  network: mlp
+  frame: world
+  hidden: 64
+  share_parameters: true
   heads: 4
   actor_lr: 0.001
   critic_lr: 0.001
@@ -44,13 +46,5 @@ algo:
   save_replay: false
   torch_threads: 1
   seed: 0
-parent:
-  checkpoint: runs/B_set_nearest_N3K3/best
-  method: marl-rvo
-  key: N3_K3_holonomic
-  steps: 3500032
-  wall_time_s: 2735.759
-  chain_wall_time_s: 2735.759
-  files:
-    model.pt: beff0555342b0af53de24ee3db5060ff46a7af7859d324e176368c51d212a1ff
-    training.pt: f31ee904db4091813c432a07b7869405ec7a5e1f4d548f6c69a622786f391e47
+  critic: team
+  n_step: 3
