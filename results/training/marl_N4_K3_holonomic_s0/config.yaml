@@ -7,7 +7,7 @@ eval_episodes: 200
 eval_seed: 20000
 test_episodes: 500
 test_seed: 10000
-checkpoint_every: 4000000
+checkpoint_every: 250000
 log_every: 20000
 world:
   robots: 4
@@ -22,6 +22,7 @@ algo:
   buffer_size: 1000000
   batch_size: 256
   network: mlp
+  frame: world
   hidden: 64
   share_parameters: true
   heads: 4
@@ -41,7 +42,9 @@ algo:
   train_every: 1
   updates_per_step: 1
   num_envs: 64
-  save_replay: true
+  save_replay: false
   torch_threads: 1
   seed: 0
+  critic: team
+  n_step: 3
 method: marl
