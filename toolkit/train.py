@@ -560,8 +560,8 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"{out} already holds a run (latest/ exists); use --resume to continue it or another --out")
     command = "python -m toolkit.train " + shlex.join(argv)
     run = Run(config, out, command, progress=not args.no_progress)
-    previous = signal.signal(signal.SIGTERM, _raise_interrupt) if _main_thread() else None
-    previous_usr1 = signal.signal(signal.SIGUSR1, run.request_finish) if _main_thread() else None
+    handlers = {signal.SIGTERM: _raise_interrupt, signal.SIGUSR1: run.request_finish} if _main_thread() else {}
+    previous = {signum: signal.signal(signum, handler) for signum, handler in handlers.items()}
     try:
         if args.resume:
             try:
@@ -595,10 +595,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     finally:
         run.close()
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
-        if previous_usr1 is not None:
-            signal.signal(signal.SIGUSR1, previous_usr1)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 def _main_thread() -> bool:
