@@ -24,9 +24,11 @@ JSON shape (stable; keys are only ever added)::
                         "time_to_goal_interval": {"low", "high", "count", "confidence"},
                         "projections_per_episode", "projected_share", "brakes_per_episode", "braked_share",
                         "safety", "step_ms", "planning_ms", "path_length", "planning_failures", "failure_reasons",
-                        "wall_time_s",
+                        "wall_time_s", "assignment_episodes", "assignment_optimal_share", "assignment_cost_ratio",
+                        "labeling_share",
                         "per_episode": {"success": [bool, ...], "time_to_goal_s": [float | null, ...],
-                                        "collisions": [int, ...], "brakes": [int, ...]}}},
+                                        "collisions": [int, ...], "brakes": [int, ...],
+                                        "assignment": [[int, ...] | null, ...]}}},
      "skipped": {NAME: REASON},
      "machine": {"cpu", "cores", "python", "torch", "numba", "stable-baselines3", "numpy"}}
 
@@ -46,7 +48,10 @@ up to 250 environments), compile time excluded: each worker first runs one untim
 ``time_to_goal_s``, the time (s) at which every goal was first covered, ``null`` where the episode never covered
 them all (it is given for covered episodes with a collision too: filter with ``success`` to get the times
 behind ``time_to_goal``); ``collisions``, the new contacts before the episode ended; ``brakes``, braked
-robot-steps.
+robot-steps; ``assignment``, the goal each robot covered when every goal was first covered (``null`` where
+never). ``assignment_*`` and ``labeling_share`` summarise those labelings (``assignment_summary``): a team that
+learned goal assignment ends near the minimum-sum one in most scenes; a team that learned one fixed labeling
+shows ``labeling_share`` 1.0.
 """
 
 from __future__ import annotations
@@ -96,7 +101,23 @@ def per_episode(result: EvaluationResult, dt: float) -> dict[str, list[Any]]:
     return {"success": [bool(s) for s in result.success],
             "time_to_goal_s": [None if math.isnan(t) else float(t) for t in times],
             "collisions": [int(c) for c in result.collisions],
-            "brakes": [int(b) for b in result.brakes]}
+            "brakes": [int(b) for b in result.brakes],
+            "assignment": [[int(g) for g in row] if row[0] >= 0 else None for row in result.assignment]}
+
+
+def assignment_summary(result: EvaluationResult) -> dict[str, Any]:
+    """How the team labeled robots to goals in the episodes that covered every goal (``assignment_episodes``):
+    the share that ended in a minimum-sum assignment, the mean cost ratio to it, and the share of the most
+    common robot-to-goal permutation (1.0: one fixed labeling whatever the scene; a random fixed labeling of
+    N robots matches the optimum in about 1/N! of scenes). None without such episodes."""
+    done = result.assignment_cost_ratio[~np.isnan(result.assignment_cost_ratio)]
+    rows = result.assignment[(result.assignment >= 0).all(axis=1)]
+    if not done.size:
+        return {"assignment_episodes": 0, "assignment_optimal_share": None, "assignment_cost_ratio": None,
+                "labeling_share": None}
+    _, counts = np.unique(rows, axis=0, return_counts=True)
+    return {"assignment_episodes": int(done.size), "assignment_optimal_share": float((done <= 1.0 + 1e-9).mean()),
+            "assignment_cost_ratio": float(done.mean()), "labeling_share": float(counts.max() / done.size)}
 
 
 def summarize(result: EvaluationResult, dt: float, robots: int) -> dict[str, Any]:
@@ -138,6 +159,7 @@ def summarize(result: EvaluationResult, dt: float, robots: int) -> dict[str, Any
         "planning_failures": sum(reasons.values()),
         "failure_reasons": reasons,
         "wall_time_s": result.wall_time_s,
+        **assignment_summary(result),
         "per_episode": per_episode(result, dt),
     }
 
@@ -312,7 +334,10 @@ ROWS: tuple[tuple[str, Callable[[dict[str, Any]], str]], ...] = (
     ("path length (m)", lambda m: _fmt(m["path_length"])),
     ("planning (ms)", lambda m: _fmt(m["planning_ms"])),
     ("step (ms)", lambda m: _fmt(m["step_ms"], 4)),
-    ("planning failures", lambda m: str(m["planning_failures"])))
+    ("planning failures", lambda m: str(m["planning_failures"])),
+    ("optimal assignment (% of covered)", _optional("assignment_optimal_share", 100.0, 1)),
+    ("assignment cost / optimal", _optional("assignment_cost_ratio", digits=3)),
+    ("most common labeling (% of covered)", _optional("labeling_share", 100.0, 1)))
 
 
 def table_rows(report: dict[str, Any]) -> tuple[list[str], list[list[str]]]:

@@ -6,6 +6,7 @@ import argparse
 import csv
 import importlib
 import json
+import itertools
 import pkgutil
 import re
 import shutil
@@ -24,7 +25,8 @@ from toolkit.methods import CHECKPOINT_ROOT, learned_methods
 KEYS = {"episodes", "successes", "success_rate", "success_interval", "collisions", "collision_episodes",
         "time_to_goal", "time_to_goal_interval", "projections_per_episode", "projected_share", "brakes_per_episode",
         "braked_share", "safety", "step_ms", "planning_ms", "path_length", "planning_failures", "failure_reasons",
-        "wall_time_s", "per_episode"}
+        "wall_time_s", "assignment_episodes", "assignment_optimal_share", "assignment_cost_ratio", "labeling_share",
+        "per_episode"}
 HEAD_ON = {"scenarios": [{"starts": [[-0.5, 0.0], [0.5, 0.0]], "goals": [[0.5, 0.0, 0.0], [-0.5, 0.0, 3.14159]]},
                          {"starts": [[-0.5, 0.3], [0.5, 0.3]], "goals": [[0.5, 0.3, 0.0], [-0.5, 0.3, 3.14159]]}]}
 GOAL_INDEX = '''
@@ -77,7 +79,7 @@ def test_json_shape_and_worker_invariance(tmp_path) -> None:
 def check_per_episode(record: dict) -> None:
     """``per_episode`` lists every episode and agrees with the summary statistics."""
     episodes = record["per_episode"]
-    assert set(episodes) == {"success", "time_to_goal_s", "collisions", "brakes"}
+    assert set(episodes) == {"success", "time_to_goal_s", "collisions", "brakes", "assignment"}
     assert all(len(values) == record["episodes"] for values in episodes.values())
     success, times, collisions = episodes["success"], episodes["time_to_goal_s"], episodes["collisions"]
     assert all(isinstance(s, bool) for s in success) and all(isinstance(c, int) for c in collisions)
@@ -85,9 +87,12 @@ def check_per_episode(record: dict) -> None:
         record["successes"]
     assert sum(collisions) == record["collisions"] and sum(c > 0 for c in collisions) == record["collision_episodes"]
     assert sum(episodes["brakes"]) / record["episodes"] == pytest.approx(record["brakes_per_episode"])
-    for won, time, contacts in zip(success, times, collisions):
+    for won, time, contacts, labeling in zip(success, times, collisions, episodes["assignment"]):
         if won:  # success: all goals covered, no collision
             assert time is not None and 0 < time and contacts == 0
+        assert (labeling is None) == (time is None)  # a labeling exactly where every goal was covered
+        assert labeling is None or sorted(labeling) == list(range(len(labeling)))
+    assert record["assignment_episodes"] == sum(t is not None for t in times)
     success_times = [t for t, won in zip(times, success) if won]
     if success_times:
         assert np.mean(success_times) == pytest.approx(record["time_to_goal"]["mean"])
@@ -426,3 +431,29 @@ def test_world_setting_errors_are_one_line(tmp_path: Path, capsys: pytest.Captur
     config = compare_module.apply_world_overrides(WorldConfig(), ["velocity_obstacle.time_horizon=2",
                                                                   "velocity_obstacle.sigmoid_sharpness=9"])
     assert (config.velocity_obstacle.time_horizon, config.velocity_obstacle.sigmoid_sharpness) == (2.0, 9.0)
+
+
+def test_assignment_measures_tell_a_fixed_labeling_from_an_assignment() -> None:
+    """A team that drives robot i straight to goal i (one fixed labeling) shows labeling share 1.0 and each
+    episode's cost ratio is its labeling's distance sum over the minimum sum; the oracle ends in the minimum-sum
+    assignment in almost every scene, with many different labelings."""
+    from toolkit.evaluation import evaluate
+    from toolkit.policy import make_policy
+
+    namespace: dict = {}
+    exec(GOAL_INDEX, namespace)  # robot i drives straight at goal i
+    config = WorldConfig(robots=3, obstacles=0)
+    labeled = evaluate(namespace["GoalIndex"](), config, episodes=30)
+    report = compare_module.summarize(labeled, config.dt, 3)
+    covered = (labeled.assignment >= 0).all(axis=1)
+    assert covered.sum() >= 25 and report["labeling_share"] == 1.0
+    assert (labeled.assignment[covered] == np.arange(3)).all()
+    scenes = evaluation_scenarios(config, labeled.seeds)
+    for i in np.flatnonzero(covered):
+        cost = np.linalg.norm(scenes.starts[i][:, None] - scenes.goals[i][None, :, :2], axis=-1)
+        best = min(sum(cost[r, p[r]] for r in range(3)) for p in itertools.permutations(range(3)))
+        assert labeled.assignment_cost_ratio[i] == pytest.approx(np.trace(cost) / best)
+    assert report["assignment_cost_ratio"] > 1.1 and report["assignment_optimal_share"] < 0.5
+    oracle = compare_module.summarize(evaluate(make_policy("oracle"), config, episodes=30), config.dt, 3)
+    assert oracle["assignment_optimal_share"] >= 0.9 and oracle["labeling_share"] < 0.5
+    assert oracle["assignment_episodes"] >= 28

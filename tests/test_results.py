@@ -85,9 +85,9 @@ def test_paper_table_holds_our_numbers_next_to_the_paper(tree: Path) -> None:
     assert "the paper reports 84 collisions over 500 runs; ours 37 collisions (30 episodes with one)" in text
     # Main table: the record's numbers, and where they come from.
     assert ("| MARL | 500 | 90.0% [87.1, 92.3] | 37 | 30 | 2.00 [2.00, 2.00] (n=450) | 2.00 | 2.00–2.00 | 1.5 | – | – "
-            "| 0.0125 | `N3_K3_holonomic.json` |") in text  # intervals computed for files without them
+            "| 0.0125 | – | – | – | `N3_K3_holonomic.json` |") in text  # intervals computed for files without them
     assert ("| GAP | 500 | 100.0% [99.2, 100.0] | 0 | 0 | 3.20 (n=500) | 3.20 | 3.20–3.20 | 1.5 | – | – | 0.0125 "
-            "| `rvo_gap_N5_K3.json` |") in text  # no per-episode times: no bootstrap interval
+            "| – | – | – | `rvo_gap_N5_K3.json` |") in text  # no per-episode times: no bootstrap interval
 
 
 def test_verdicts_follow_the_numbers(tree: Path) -> None:

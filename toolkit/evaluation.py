@@ -8,7 +8,10 @@ coincides with training episodes.
 
 Outcome of an episode (``EvaluationResult``): *success* when every goal is covered (``phi^T phi = I``)
 within ``episode_length`` steps with no collision before that; *time to goal* ``= steps * dt`` at the first
-success (NaN otherwise); *collisions* the number of new contacts (pairs) before the episode ended.
+success (NaN otherwise); *collisions* the number of new contacts (pairs) before the episode ended;
+*assignment* the goal each robot covers when every goal is first covered (the team's final labeling), and
+*assignment cost ratio* its sum of start-to-goal straight-line distances over the minimum-sum assignment's
+(1 = an optimal assignment; both NaN / -1 where the goals were never all covered).
 The world is built with ``safety = policy.safety`` unless ``safety`` is given. Explicit ``scenarios``
 (hand-written ones, ``envs/scenario.py``) replace the sampled ones: episode ``i`` then runs ``scenarios[i]``
 (noise and policy seeds still from ``(s, i)``).
@@ -25,6 +28,7 @@ import numpy as np
 from envs.config import WorldConfig
 from envs.scenario import Scenario, sample_scenarios
 from envs.world import StepResult, World, episode_keys
+from planners.assignment import euclidean_cost, min_sum
 from toolkit.policy import Policy
 
 EVAL_SEED = 10_000
@@ -45,6 +49,8 @@ class EvaluationResult:
     brakes: np.ndarray  # int, robot-steps the braking fallback stopped
     path_length: np.ndarray  # float m, distance travelled by all robots together
     planning_time_s: np.ndarray  # float s, one-off planning time of the method
+    assignment: np.ndarray  # (E, N) int, goal covered by each robot when all were first covered; -1 if never
+    assignment_cost_ratio: np.ndarray  # float, that labeling's start-goal distance sum / the minimum sum; NaN if never
     failures: list[str | None]  # planning failure reason per episode (None = none)
     step_time_s: float = 0.0  # s spent in policy.act over all steps of all episodes
     wall_time_s: float = 0.0
@@ -117,11 +123,22 @@ def evaluate(policy: Policy, config: WorldConfig, episodes: int = 500, seed: int
 def merge_results(results: list[EvaluationResult]) -> EvaluationResult:
     """Concatenate shards of one evaluation (in episode order), e.g. from several worker processes."""
     arrays = ("seeds", "success", "time_to_goal", "collisions", "steps", "returns", "covered", "projections",
-              "brakes", "path_length", "planning_time_s")
+              "brakes", "path_length", "planning_time_s", "assignment", "assignment_cost_ratio")
     return EvaluationResult(**{name: np.concatenate([getattr(r, name) for r in results]) for name in arrays},
                             failures=[f for r in results for f in r.failures],
                             step_time_s=sum(r.step_time_s for r in results),
                             wall_time_s=max(r.wall_time_s for r in results), info=dict(results[0].info))
+
+
+def assignment_cost_ratios(scenarios: Scenario, assignment: np.ndarray) -> np.ndarray:
+    """``(B,)``: each episode's robot-to-goal labeling ``assignment (B, N)`` scored by its sum of straight-line
+    start-to-goal distances over the minimum-sum assignment's; NaN where ``assignment`` is -1."""
+    ratios = np.full(len(scenarios), np.nan)
+    robots = np.arange(assignment.shape[1])
+    for i in np.flatnonzero((assignment >= 0).all(axis=1)):
+        cost = euclidean_cost(scenarios.starts[i], scenarios.goals[i])
+        ratios[i] = cost[robots, assignment[i]].sum() / cost[robots, min_sum(cost)].sum()
+    return ratios
 
 
 def _run_batch(policy: Policy, world: World, seeds: np.ndarray, keys: np.ndarray,
@@ -140,6 +157,7 @@ def _run_batch(policy: Policy, world: World, seeds: np.ndarray, keys: np.ndarray
     projections = np.zeros(b, dtype=np.int64)
     brakes = np.zeros(b, dtype=np.int64)
     path_length = np.zeros(b)
+    assignment = np.full((b, c.robots), -1, dtype=np.int64)
     step_time_s = 0.0
     for t in range(1, c.episode_length + 1):
         before = world.positions.copy()
@@ -157,6 +175,7 @@ def _run_batch(policy: Policy, world: World, seeds: np.ndarray, keys: np.ndarray
         steps[active] = t
         reached = active & result.success
         covered |= reached
+        assignment[reached] = world.coverage()[reached].argmax(axis=-1)  # phi is a permutation at success
         won = reached & (collisions == 0)
         success |= won
         time_to_goal[won] = t * c.dt
@@ -165,6 +184,7 @@ def _run_batch(policy: Policy, world: World, seeds: np.ndarray, keys: np.ndarray
             break
     return {"success": success, "time_to_goal": time_to_goal, "collisions": collisions, "steps": steps,
             "returns": returns, "covered": covered, "projections": projections, "brakes": brakes,
-            "path_length": path_length,
+            "path_length": path_length, "assignment": assignment,
+            "assignment_cost_ratio": assignment_cost_ratios(scenarios, assignment),
             "planning_time_s": np.asarray(policy.planning_time_s, dtype=float).reshape(b),
             "failures": list(policy.failures()), "step_time_s": step_time_s}

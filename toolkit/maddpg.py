@@ -29,8 +29,11 @@ Networks (``network``):
 Frame (``frame``): the networks read the world's observation as it is (``"world"``) or with every offset and
 velocity rotated into the robot's own heading (``"body"``, ``toolkit/networks.py`` ``to_body_frame``). The
 unicycle's actions are body-frame (forward force, torque), and in the world frame its MLP must learn the
-rotation itself (docs/TUNING.md, session 7). The rotation is a parameter-free pre-hook of each network, so a
-checkpoint runs in its frame wherever it is loaded.
+rotation itself (docs/TUNING.md, session 7). Goal order (``goal_order``): the goal slots in the world's global
+order (``"global"``) or each robot's nearest first (``"nearest"``, ``goals_nearest_first``): in the global order
+the MLPs learned one fixed robot-to-goal labeling instead of an assignment (docs/TUNING.md, session 9). Both
+are a parameter-free pre-hook of each network, so a checkpoint reads its observations its way wherever it is
+loaded.
 
 Training signal: the world's team reward (the paper's ``r_D``, ``r_r``, ``r_C``, plus the sparse success
 bonus and collision penalty when enabled) and the terms of ``toolkit/rewards.py`` (``reward_signal``:
@@ -75,7 +78,8 @@ import torch.nn as nn
 from envs.config import WorldConfig
 from envs.world import World
 from toolkit.dataclass_io import DictConfig
-from toolkit.networks import FRAMES, Entities, SetActor, SetCritic, mlp, read_in_frame, to_body_frame
+from toolkit.networks import (FRAMES, GOAL_ORDERS, Entities, SetActor, SetCritic, mlp, observation_view,
+                              read_observations_as)
 from toolkit.rewards import ASSIGNMENT_FREE, SIGNALS, TrainingSignal
 
 NETWORKS: tuple[str, ...] = ("set", "mlp")
@@ -83,7 +87,7 @@ CRITICS: tuple[str, ...] = ("per-robot", "team")
 # Options removed after their experiments (docs/TUNING.md) and the value every run used: an old meta.json
 # naming one of them at this value loads; any other value is an error (the run cannot be reproduced).
 RETIRED_OPTIONS: dict[str, Any] = {"target_noise": 0.0, "target_noise_clip": 0.5, "policy_delay": 1,
-                                   "goal_order": "global", "goal_fine_scale": 0.0, "effort_weight": 0.0,
+                                   "goal_fine_scale": 0.0, "effort_weight": 0.0,
                                    "shaping_per_robot": False, "reward_scale": 1.0, "heading_range": 0.0}
 RENAMED_OPTIONS: dict[str, str] = {"shaping_potential": "reward_signal"}
 
@@ -101,6 +105,7 @@ class MADDPGConfig(DictConfig):
     batch_size: int = 1024  # *paper*
     network: str = "mlp"  # "mlp" (*paper*: 2-layer MLPs) or "set" (size-agnostic, toolkit/networks.py)
     frame: str = "world"  # networks read offsets/velocities in the "world" frame or the robot's "body" frame
+    goal_order: str = "global"  # networks read goal slots in the world's "global" order or each robot's "nearest" first
     hidden: int = 128  # units per hidden layer (*paper*: 2-layer MLP, size not given; *ref* 64)
     heads: int = 4  # attention heads of the "set" actor
     actor_lr: float = 1e-3  # Adam (*paper*); *ref* 1e-2
@@ -160,6 +165,8 @@ class MADDPGConfig(DictConfig):
                 raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
         if self.frame not in FRAMES:
             raise ValueError(f"frame: unknown {self.frame!r}; valid: {list(FRAMES)}")
+        if self.goal_order not in GOAL_ORDERS:
+            raise ValueError(f"goal_order: unknown {self.goal_order!r}; valid: {list(GOAL_ORDERS)}")
         if self.network not in NETWORKS:
             raise ValueError(f"network: unknown {self.network!r}; valid: {list(NETWORKS)}")
         if self.reward_signal not in SIGNALS:
@@ -280,8 +287,9 @@ class TeamCritic(nn.Module):
 def build_actor(robots: int, obs_dim: int, action_dim: int, config: MADDPGConfig) -> nn.Module:
     """The configured actor: ``forward(obs (b, N, obs_dim)) -> (actions, pre_tanh)``, both ``(b, N, A)``."""
     if config.network == "set":
-        return read_in_frame(SetActor(action_dim, config.hidden, config.heads), config.frame)
-    return read_in_frame(Actors(robots, obs_dim, action_dim, config.hidden, config.share_parameters), config.frame)
+        return read_observations_as(SetActor(action_dim, config.hidden, config.heads), config.frame, config.goal_order)
+    return read_observations_as(Actors(robots, obs_dim, action_dim, config.hidden, config.share_parameters),
+                                config.frame, config.goal_order)
 
 
 def build_critic(robots: int, obs_dim: int, action_dim: int, config: MADDPGConfig) -> nn.Module:
@@ -291,7 +299,7 @@ def build_critic(robots: int, obs_dim: int, action_dim: int, config: MADDPGConfi
         critic = TeamCritic(robots, obs_dim, action_dim, config.hidden)
     else:
         critic = Critics(robots, obs_dim, action_dim, config.hidden, config.share_parameters)
-    return read_in_frame(critic, config.frame)
+    return read_observations_as(critic, config.frame, config.goal_order)
 
 
 def member_networks(module: nn.Module) -> list[nn.Module]:
@@ -302,8 +310,7 @@ def member_networks(module: nn.Module) -> list[nn.Module]:
 def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
     """``target <- (1 - tau) target + tau source``."""
     with torch.no_grad():
-        for t, s in zip(target.parameters(), source.parameters()):
-            t.lerp_(s, tau)
+        torch._foreach_lerp_(list(target.parameters()), list(source.parameters()), tau)
 
 
 # --- replay buffer -------------------------------------------------------------------------------
@@ -425,9 +432,10 @@ class MADDPG(nn.Module):
         self.target_critics.load_state_dict(self.critics.state_dict())
         for p in list(self.target_actors.parameters()) + list(self.target_critics.parameters()):
             p.requires_grad_(False)
-        # Adam is elementwise, so one optimizer over all robots' networks equals one per robot.
-        self.actor_optimizer = torch.optim.Adam(self.actors.parameters(), lr=config.actor_lr)
-        self.critic_optimizer = torch.optim.Adam(self.critics.parameters(), lr=config.critic_lr)
+        # Adam is elementwise, so one optimizer over all robots' networks equals one per robot. The fused
+        # kernel does the whole step in one pass per tensor (about 14% of an N = 3 update round on this CPU).
+        self.actor_optimizer = torch.optim.Adam(self.actors.parameters(), lr=config.actor_lr, fused=True)
+        self.critic_optimizer = torch.optim.Adam(self.critics.parameters(), lr=config.critic_lr, fused=True)
         self.updates = 0
 
     def q_values(self, critics: nn.Module, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
@@ -440,8 +448,8 @@ class MADDPG(nn.Module):
         """What the networks read: the observation itself, or (``"set"``) its entities, split once and shared
         by every network that reads the same observations in an update."""
         if not self.entity_inputs:
-            return obs  # the networks' pre-hooks rotate it when frame is "body"
-        return Entities(to_body_frame(obs) if self.config.frame == "body" else obs)
+            return obs  # the networks' pre-hooks apply the view (frame, goal order)
+        return Entities(observation_view(obs, self.config.frame, self.config.goal_order))
 
     def bellman_targets(self, batch: Batch, next_inputs: Any = None) -> torch.Tensor:
         """``y = r + gamma (1 - done) Q'(o', mu'(o'))``, ``(b, 1)`` (team critic) or ``(b, N)``; with ``n_step > 1``

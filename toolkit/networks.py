@@ -74,15 +74,48 @@ def to_body_frame(obs: torch.Tensor) -> torch.Tensor:
     return obs * (1.0 + mask * (c - 1.0)) + (obs @ perpendicular) * (mask * s)
 
 
-def read_in_frame(net: nn.Module, frame: str) -> nn.Module:
-    """``net`` reading its first input (an observation tensor) in ``frame``; ``"body"`` rotates it with
-    ``to_body_frame`` in a forward pre-hook, so the network's parameters and state-dict keys are unchanged.
-    Already-split ``Entities`` pass through (``MADDPG.inputs`` rotates before splitting)."""
+GOAL_ORDERS = ("global", "nearest")  # the order in which the networks read each robot's goal slots
+
+
+def goals_nearest_first(obs: torch.Tensor) -> torch.Tensor:
+    """Per-robot observations ``(..., N, obs_dim)`` with each robot's ``N`` goal slots (columns
+    ``7 .. 7 + 4 N``, layout in ``envs/observation.py``) reordered by that robot's distance to them, nearest
+    first (ties keep the global order).
+
+    In the world's global goal order a shared actor with a robot index can solve every episode with one
+    fixed labeling (robot n always takes goal pi(n), whatever the positions): the team reward is then
+    maximised without learning any assignment. Nearest-first slots carry no goal identity, so the networks
+    can tell goals apart only by where they are. A per-robot sort of its own inputs, not a matching: no
+    robot's choice depends on another's here."""
+    robots = obs.shape[-2]
+    start, stop = OWN_FEATURES, OWN_FEATURES + GOAL_FEATURES * robots
+    goals = obs[..., start:stop].unflatten(-1, (robots, GOAL_FEATURES))  # (..., N, M, 4)
+    distance = goals[..., 0].square() + goals[..., 1].square()  # (..., N, M)
+    order = torch.sort(distance, dim=-1, stable=True).indices
+    ordered = torch.take_along_dim(goals, order[..., None], dim=-2)
+    return torch.cat([obs[..., :start], ordered.flatten(-2), obs[..., stop:]], dim=-1)
+
+
+def observation_view(obs: torch.Tensor, frame: str = "world", goal_order: str = "global") -> torch.Tensor:
+    """The observation as the networks read it: goals reordered (``goal_order``), then rotated (``frame``)."""
+    if goal_order == "nearest":
+        obs = goals_nearest_first(obs)
+    return to_body_frame(obs) if frame == "body" else obs
+
+
+def read_observations_as(net: nn.Module, frame: str = "world", goal_order: str = "global") -> nn.Module:
+    """``net`` reading its first input (an observation tensor) through ``observation_view``: in a
+    parameter-free forward pre-hook, so the network's parameters and state-dict keys are unchanged and a
+    checkpoint reads its observations this way wherever it is loaded. Already-split ``Entities`` pass
+    through (``MADDPG.inputs`` applies the view before splitting)."""
     if frame not in FRAMES:
         raise ValueError(f"frame: unknown {frame!r}; valid: {list(FRAMES)}")
-    if frame == "body":
+    if goal_order not in GOAL_ORDERS:
+        raise ValueError(f"goal_order: unknown {goal_order!r}; valid: {list(GOAL_ORDERS)}")
+    if (frame, goal_order) != ("world", "global"):
         net.register_forward_pre_hook(
-            lambda _module, args: (to_body_frame(args[0]),) + args[1:] if isinstance(args[0], torch.Tensor) else None)
+            lambda _module, args: ((observation_view(args[0], frame, goal_order),) + args[1:]
+                                   if isinstance(args[0], torch.Tensor) else None))
     return net
 
 

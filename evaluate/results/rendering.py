@@ -98,18 +98,31 @@ def section_missing(results: Results, episodes: int) -> list[str]:
     return lines
 
 
+def assignment_cells(record: dict[str, Any]) -> list[str]:
+    """Optimal-assignment share, cost ratio and top-labeling share of a compare record ("–" if not recorded)."""
+    def percent(key: str) -> str:
+        return "–" if record.get(key) is None else f"{100.0 * record[key]:.0f}%"
+    ratio = record.get("assignment_cost_ratio")
+    return [percent("assignment_optimal_share"), "–" if ratio is None else f"{ratio:.2f}", percent("labeling_share")]
+
+
 def section_main_tables(results: Results) -> list[str]:
     lines = ["## Results per configuration", "",
              "Time to goal is over successful episodes only (success: every goal covered, no collision): its mean "
              "with a 95% bootstrap interval and the number n of episodes it rests on. Success: 95% Wilson interval. "
              "Collisions: new contacts; collision episodes: episodes with at least one. Brakes: robot-steps the "
              "braking fallback stopped (the paper has no such fallback), per episode and as a share of all "
-             "robot-steps. Step: policy time per environment-step (ms).", ""]
+             "robot-steps. Step: policy time per environment-step (ms). Assignment (over the episodes that covered "
+             "every goal): the share that ended in a minimum-sum robot-to-goal assignment, the mean ratio of the "
+             "final labeling's start-to-goal distance sum to the minimum, and the share of the most common "
+             "robot-to-goal permutation (100%: one fixed labeling in every scene, no assignment learned; "
+             "`evaluate.compare.assignment_summary`); – where the file predates these measures.", ""]
     if not results.configs:
         return lines + ["No comparison files."]
     header = ["method", "episodes", "success [95% CI]", "collisions", "collision episodes",
               "time to goal mean [95% CI] (s)", "median (s)", "IQR p25–p75 (s)", "projections / episode",
-              "brakes / episode", "braked robot-steps", "step (ms)", "file"]
+              "brakes / episode", "braked robot-steps", "step (ms)", "optimal assignment", "cost / optimal",
+              "top labeling", "file"]
     for key in ordered_configs(results):
         entry = results.configs[key]
         lines += [f"### {key.label} (`{key.name}`)", ""]
@@ -120,7 +133,7 @@ def section_main_tables(results: Results) -> list[str]:
             rows.append([name(method), str(r["episodes"]), success_cell(m), str(r["collisions"]),
                          str(r["collision_episodes"]), time_cell(m), fmt(t["median"]),
                          f"{fmt(t['p25'])}–{fmt(t['p75'])}", fmt(float(r["projections_per_episode"]), 1),
-                         *brakes_cells(m), fmt(float(r["step_ms"]), 4), f"`{m.path.name}`"])
+                         *brakes_cells(m), fmt(float(r["step_ms"]), 4), *assignment_cells(r), f"`{m.path.name}`"])
         lines += table(header, rows) if rows else ["No method measured."]
         not_run = [m for m in default_compare_methods(results.checkpoints_dir) if m not in entry.methods]
         if not_run:
