@@ -343,6 +343,33 @@ def test_nearest_first_goal_slots_make_the_mlps_blind_to_goal_labels(critic: str
     np.testing.assert_allclose(distances.numpy(), np.sort(world.goal_distances(), axis=-1), atol=1e-5)
 
 
+def test_goal_teammate_columns_are_the_nearest_sensed_teammates_distance_to_each_goal() -> None:
+    """The appended column of goal slot j is min over *sensed* teammates of their distance to goal j (the
+    world's own robot-goal distances), 2 m where none is sensed; an MLP pair with it trains and acts."""
+    from toolkit.networks import NO_TEAMMATE
+
+    world = World(WorldConfig(robots=4, obstacles=2, sensing_radius=0.6), num_envs=8, seed=3)
+    world.reset(seed=3)
+    obs = torch.as_tensor(world.observations())
+    view = observation_view(obs, goal_teammate=True)
+    assert view.shape[-1] == obs.shape[-1] + 4 and torch.equal(view[..., :obs.shape[-1]], obs)
+    gaps = np.linalg.norm(world.positions[:, :, None] - world.positions[:, None], axis=-1) - world.config.robot_radius
+    distances = world.goal_distances()  # (B, robot, goal)
+    expected = np.full((8, 4, 4), NO_TEAMMATE)
+    for b, i, j in itertools.product(range(8), range(4), range(4)):
+        sensed = [m for m in range(4) if m != i and gaps[b, i, m] <= world.config.sensing_radius]
+        if sensed:
+            expected[b, i, j] = min(NO_TEAMMATE, min(distances[b, m, j] for m in sensed))
+    assert (expected < NO_TEAMMATE).any() and (expected == NO_TEAMMATE).any()  # both cases occur
+    np.testing.assert_allclose(view[..., obs.shape[-1]:].numpy(), expected, atol=1e-5)
+    trainer = MADDPGTrainer(MADDPGConfig(share_parameters=True, critic="team", goal_order="nearest",
+                                         goal_teammate=True, num_envs=4, buffer_size=256, batch_size=32,
+                                         learning_starts=0), WorldConfig(robots=4, obstacles=2))
+    for _ in range(10):
+        trainer.train_step()
+    assert trainer.updates > 0 and trainer.act(trainer.world.observations()).shape == (4, 4, 3)
+
+
 # --- size-agnostic networks --------------------------------------------------------------------------
 def _set_agent(hidden: int = 16) -> MADDPG:
     torch.manual_seed(0)

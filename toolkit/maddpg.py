@@ -31,8 +31,10 @@ velocity rotated into the robot's own heading (``"body"``, ``toolkit/networks.py
 unicycle's actions are body-frame (forward force, torque), and in the world frame its MLP must learn the
 rotation itself (docs/TUNING.md, session 7). Goal order (``goal_order``): the goal slots in the world's global
 order (``"global"``) or each robot's nearest first (``"nearest"``, ``goals_nearest_first``): in the global order
-the MLPs learned one fixed robot-to-goal labeling instead of an assignment (docs/TUNING.md, session 9). Both
-are a parameter-free pre-hook of each network, so a checkpoint reads its observations its way wherever it is
+the MLPs learned one fixed robot-to-goal labeling instead of an assignment (docs/TUNING.md, session 9); with
+``goal_teammate`` each goal slot also reads how near the nearest sensed teammate is to that goal (a column per
+goal, as in the ``"set"`` goal tokens), the local cue for "that goal is being taken". All three are a
+parameter-free pre-hook of each network, so a checkpoint reads its observations its way wherever it is
 loaded.
 
 Training signal: the world's team reward (the paper's ``r_D``, ``r_r``, ``r_C``, plus the sparse success
@@ -79,7 +81,7 @@ from envs.config import WorldConfig
 from envs.world import World
 from toolkit.dataclass_io import DictConfig
 from toolkit.networks import (FRAMES, GOAL_ORDERS, Entities, SetActor, SetCritic, mlp, observation_view,
-                              read_observations_as)
+                              read_observations_as, view_width)
 from toolkit.rewards import ASSIGNMENT_FREE, SIGNALS, TrainingSignal
 
 NETWORKS: tuple[str, ...] = ("set", "mlp")
@@ -106,6 +108,7 @@ class MADDPGConfig(DictConfig):
     network: str = "mlp"  # "mlp" (*paper*: 2-layer MLPs) or "set" (size-agnostic, toolkit/networks.py)
     frame: str = "world"  # networks read offsets/velocities in the "world" frame or the robot's "body" frame
     goal_order: str = "global"  # networks read goal slots in the world's "global" order or each robot's "nearest" first
+    goal_teammate: bool = False  # "mlp": each goal slot also reads the nearest sensed teammate's distance to it
     hidden: int = 128  # units per hidden layer (*paper*: 2-layer MLP, size not given; *ref* 64)
     heads: int = 4  # attention heads of the "set" actor
     actor_lr: float = 1e-3  # Adam (*paper*); *ref* 1e-2
@@ -176,6 +179,8 @@ class MADDPGConfig(DictConfig):
                              "team reward, the same for every robot)")
         if self.critic not in CRITICS:
             raise ValueError(f"critic: unknown {self.critic!r}; valid: {list(CRITICS)}")
+        if self.network == "set" and self.goal_teammate:
+            raise ValueError("goal_teammate: the 'set' networks' goal tokens already carry it; it is for 'mlp'")
         if self.network == "set" and self.per_robot_rewards:
             raise ValueError("network: 'set' has one team critic; per-robot rewards (dense_per_robot) need 'mlp'")
         if self.critic == "team" and self.per_robot_rewards:
@@ -288,18 +293,20 @@ def build_actor(robots: int, obs_dim: int, action_dim: int, config: MADDPGConfig
     """The configured actor: ``forward(obs (b, N, obs_dim)) -> (actions, pre_tanh)``, both ``(b, N, A)``."""
     if config.network == "set":
         return read_observations_as(SetActor(action_dim, config.hidden, config.heads), config.frame, config.goal_order)
-    return read_observations_as(Actors(robots, obs_dim, action_dim, config.hidden, config.share_parameters),
-                                config.frame, config.goal_order)
+    width = view_width(obs_dim, robots, config.goal_teammate)
+    return read_observations_as(Actors(robots, width, action_dim, config.hidden, config.share_parameters),
+                                config.frame, config.goal_order, config.goal_teammate)
 
 
 def build_critic(robots: int, obs_dim: int, action_dim: int, config: MADDPGConfig) -> nn.Module:
+    width = view_width(obs_dim, robots, config.goal_teammate)
     if config.network == "set":
         critic: nn.Module = SetCritic(action_dim, config.hidden)
     elif config.critic == "team":
-        critic = TeamCritic(robots, obs_dim, action_dim, config.hidden)
+        critic = TeamCritic(robots, width, action_dim, config.hidden)
     else:
-        critic = Critics(robots, obs_dim, action_dim, config.hidden, config.share_parameters)
-    return read_observations_as(critic, config.frame, config.goal_order)
+        critic = Critics(robots, width, action_dim, config.hidden, config.share_parameters)
+    return read_observations_as(critic, config.frame, config.goal_order, config.goal_teammate)
 
 
 def member_networks(module: nn.Module) -> list[nn.Module]:

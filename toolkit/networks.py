@@ -96,14 +96,35 @@ def goals_nearest_first(obs: torch.Tensor) -> torch.Tensor:
     return torch.cat([obs[..., :start], ordered.flatten(-2), obs[..., stop:]], dim=-1)
 
 
-def observation_view(obs: torch.Tensor, frame: str = "world", goal_order: str = "global") -> torch.Tensor:
-    """The observation as the networks read it: goals reordered (``goal_order``), then rotated (``frame``)."""
+def goal_teammate_columns(obs: torch.Tensor) -> torch.Tensor:
+    """``(..., N, M)``: for each goal slot of each robot's observation, the nearest sensed teammate's distance
+    to that goal (``teammate_goal_distances``), in the slots' order. Rotation-invariant."""
+    robots = obs.shape[-2]
+    goal_start, robot_start = OWN_FEATURES, OWN_FEATURES + GOAL_FEATURES * robots
+    goals = obs[..., goal_start:robot_start].unflatten(-1, (robots, GOAL_FEATURES))
+    teammates = obs[..., robot_start:robot_start + ROBOT_FEATURES * (robots - 1)].unflatten(
+        -1, (robots - 1, ROBOT_FEATURES))
+    return teammate_goal_distances(goals[..., :2], teammates[..., :2], teammates[..., 4] > 0.5)
+
+
+def view_width(obs_dim: int, robots: int, goal_teammate: bool = False) -> int:
+    """Width of ``observation_view``'s output for ``obs_dim``-wide observations of ``robots`` robots."""
+    return obs_dim + (robots if goal_teammate else 0)
+
+
+def observation_view(obs: torch.Tensor, frame: str = "world", goal_order: str = "global",
+                     goal_teammate: bool = False) -> torch.Tensor:
+    """The observation as the networks read it, ``(..., N, obs_dim) -> (..., N, view_width)``: goals reordered
+    (``goal_order``), rotated (``frame``), then (``goal_teammate``) one column per goal slot appended: the
+    nearest sensed teammate's distance to that goal (what the ``"set"`` networks' goal tokens carry)."""
     if goal_order == "nearest":
         obs = goals_nearest_first(obs)
-    return to_body_frame(obs) if frame == "body" else obs
+    view = to_body_frame(obs) if frame == "body" else obs
+    return torch.cat([view, goal_teammate_columns(obs)], dim=-1) if goal_teammate else view
 
 
-def read_observations_as(net: nn.Module, frame: str = "world", goal_order: str = "global") -> nn.Module:
+def read_observations_as(net: nn.Module, frame: str = "world", goal_order: str = "global",
+                         goal_teammate: bool = False) -> nn.Module:
     """``net`` reading its first input (an observation tensor) through ``observation_view``: in a
     parameter-free forward pre-hook, so the network's parameters and state-dict keys are unchanged and a
     checkpoint reads its observations this way wherever it is loaded. Already-split ``Entities`` pass
@@ -112,9 +133,9 @@ def read_observations_as(net: nn.Module, frame: str = "world", goal_order: str =
         raise ValueError(f"frame: unknown {frame!r}; valid: {list(FRAMES)}")
     if goal_order not in GOAL_ORDERS:
         raise ValueError(f"goal_order: unknown {goal_order!r}; valid: {list(GOAL_ORDERS)}")
-    if (frame, goal_order) != ("world", "global"):
+    if (frame, goal_order, goal_teammate) != ("world", "global", False):
         net.register_forward_pre_hook(
-            lambda _module, args: ((observation_view(args[0], frame, goal_order),) + args[1:]
+            lambda _module, args: ((observation_view(args[0], frame, goal_order, goal_teammate),) + args[1:]
                                    if isinstance(args[0], torch.Tensor) else None))
     return net
 
@@ -153,14 +174,8 @@ class Entities:
         obstacles = obs[..., obstacle_start:].reshape(*lead, k, OBSTACLE_FEATURES)
         self.robot_mask = robots[..., 4] > 0.5
         self.obstacle_mask = obstacles[..., 3] > 0.5
-        goal_offsets = goals[..., :2]
-        goal_distance = goal_offsets.norm(dim=-1, keepdim=True)
-        if n > 1:  # distance of each sensed teammate to each goal: |g - o| with both offsets from this robot
-            gap = (goal_offsets[..., :, None, :] - robots[..., None, :, :2]).norm(dim=-1)  # (..., M, N-1)
-            gap = gap.masked_fill(~self.robot_mask[..., None, :], NO_TEAMMATE)
-            teammate = gap.min(dim=-1).values.clamp(max=NO_TEAMMATE)[..., None]
-        else:
-            teammate = torch.full_like(goal_distance, NO_TEAMMATE)
+        goal_distance = goals[..., :2].norm(dim=-1, keepdim=True)
+        teammate = teammate_goal_distances(goals[..., :2], robots[..., :2], self.robot_mask)[..., None]
         self.goals = torch.cat([goals, goal_distance, teammate], dim=-1)
         self.robots = torch.cat([robots[..., :4], robots[..., :2].norm(dim=-1, keepdim=True)], dim=-1)
         surface = obstacles[..., :2].norm(dim=-1, keepdim=True) - obstacles[..., 2:3]
@@ -168,6 +183,18 @@ class Entities:
 
 
 GOAL_TOKEN, ROBOT_TOKEN, OBSTACLE_TOKEN = 6, 5, 4
+
+
+def teammate_goal_distances(goal_offsets: torch.Tensor, teammate_offsets: torch.Tensor,
+                            teammate_mask: torch.Tensor) -> torch.Tensor:
+    """Distance (m) from each goal to the nearest *sensed* teammate, ``(..., M)``: ``|g - o|`` with goal offsets
+    ``(..., M, 2)`` and teammate offsets ``(..., N-1, 2)`` both taken from the observing robot;
+    ``NO_TEAMMATE`` where no teammate is sensed (``teammate_mask (..., N-1)``), and clamped to it."""
+    if teammate_offsets.shape[-2] == 0:
+        return torch.full(goal_offsets.shape[:-1], NO_TEAMMATE, dtype=goal_offsets.dtype)
+    gap = (goal_offsets[..., :, None, :] - teammate_offsets[..., None, :, :]).norm(dim=-1)  # (..., M, N-1)
+    gap = gap.masked_fill(~teammate_mask[..., None, :], NO_TEAMMATE)
+    return gap.min(dim=-1).values.clamp(max=NO_TEAMMATE)
 
 
 def as_entities(obs: "torch.Tensor | Entities") -> Entities:
