@@ -67,11 +67,14 @@ def shortcut(workspace: Workspace, path: np.ndarray) -> np.ndarray:
 
 
 def plan_oracle(starts: np.ndarray, goals: np.ndarray, obstacle_centres: np.ndarray, obstacle_radii: np.ndarray,
-                world: WorldConfig, clearance: float = 0.005, lattice: LatticeConfig = LatticeConfig()) -> OraclePlan:
+                world: WorldConfig, clearance: float = 0.005, lattice: LatticeConfig = LatticeConfig(),
+                fixed_labeling: bool = False) -> OraclePlan:
     """Shortest paths for every robot-goal pair and the minimum-total-length assignment (see the module docstring).
 
     ``starts`` ``(N, 2)``, ``goals`` ``(M, 2|3)`` m, ``obstacle_centres`` ``(K, 2)``, ``obstacle_radii`` ``(K,)``;
-    ``clearance`` (m) is kept from obstacles and walls on top of ``R + delta``.
+    ``clearance`` (m) is kept from obstacles and walls on top of ``R + delta``. ``fixed_labeling``: robot ``i``
+    takes goal ``i`` whatever the scene (``N == M``), the assignment-free convention a team without teammate
+    information can keep.
     """
     starts = np.asarray(starts, dtype=np.float64)
     goal_xy = np.asarray(goals, dtype=np.float64)[:, :2]
@@ -89,7 +92,9 @@ def plan_oracle(starts: np.ndarray, goals: np.ndarray, obstacle_centres: np.ndar
             paths[int(i), int(j)] = path
             cost[i, j] = _length(path)
     try:
-        assignment = min_sum(cost)
+        if fixed_labeling and not np.isfinite(np.diag(cost)).all():
+            raise ValueError("a robot cannot reach its own goal")
+        assignment = np.arange(n) if fixed_labeling else min_sum(cost)
     except ValueError:
         unreachable = [f"goal {j}" for j in range(m) if not np.isfinite(cost[:, j]).any()]
         stuck = [f"robot {i}" for i in range(n) if not np.isfinite(cost[i]).any()]
@@ -107,13 +112,17 @@ class OraclePolicy(Policy):
         clearance: extra distance (m) the paths keep from obstacles and walls, on top of ``R + delta``;
             a scene where it blocks every assignment is planned again with none.
         lattice: lattice settings for the paths around obstacles.
+        fixed_labeling: robot i takes goal i in every scene instead of the optimal assignment (the
+            ``oracle-labeled`` reference, ``planners/variants.py``).
     """
 
     name = "oracle"
     safety = "min"
 
-    def __init__(self, clearance: float = 0.005, lattice: LatticeConfig = LatticeConfig()) -> None:
+    def __init__(self, clearance: float = 0.005, lattice: LatticeConfig = LatticeConfig(),
+                 fixed_labeling: bool = False) -> None:
         super().__init__()
+        self.fixed_labeling = bool(fixed_labeling)
         if not (np.isfinite(clearance) and clearance >= 0.0):
             raise ValueError(f"clearance: must be finite and >= 0, got {clearance!r}")
         self.clearance = float(clearance)
@@ -133,9 +142,9 @@ class OraclePolicy(Policy):
         for env in range(b):
             begin = time.perf_counter()
             args = (world.positions[env], world.goals[env], world.obstacle_centres[env], world.obstacle_radii[env], c)
-            plan = plan_oracle(*args, clearance=self.clearance, lattice=self.lattice)
+            plan = plan_oracle(*args, clearance=self.clearance, lattice=self.lattice, fixed_labeling=self.fixed_labeling)
             if plan.failure is not None and self.clearance > 0:
-                plan = plan_oracle(*args, clearance=0.0, lattice=self.lattice)
+                plan = plan_oracle(*args, clearance=0.0, lattice=self.lattice, fixed_labeling=self.fixed_labeling)
             self.plans.append(plan)
             self.planning_time_s[env] = time.perf_counter() - begin
         longest = max([len(p) for plan in self.plans if plan.paths is not None for p in plan.paths] + [1])

@@ -91,6 +91,8 @@ _ROWS: tuple[Method, ...] = (
            role="reference"),
     Method("gap-greedy", "GAP, greedy assignment, full speed", "tab:pink", "planners.variants", "none",
            compare="request", role="reference"),
+    Method("oracle-labeled", "Oracle paths, fixed labeling (robot i -> goal i)", "dimgray", "planners.variants", "min",
+           compare="request", role="reference"),
     Method("marl-rvo-assigned", "MARL+RVO, assignment-shaped reward (not the paper's)", "tab:cyan", "toolkit.learned",
            "min", "maddpg", "sigmoid", compare="shipped", role="ablation", safety_runs=True),
     Method("marl-assigned", "MARL, assignment-shaped reward (not the paper's)", "tab:gray", "toolkit.learned",
