@@ -81,7 +81,7 @@ def test_reference_rows_and_their_differences(tree: Path) -> None:
            "solved 1.70 s vs 2.70 s (-37.0%)" in section
     assert "on the 450 episodes both solved 2.30 s vs 3.50 s" in section  # oracle vs MARL+RVO
     # The N4/N5 reference files are missing: their commands are listed.
-    assert "`python -m evaluate.compare --methods oracle,rvo,gap --robots 4 --obstacles 3" in section
+    assert "`python -m evaluate.compare --methods oracle,oracle-labeled,rvo,gap --robots 4 --obstacles 3" in section
 
 
 def test_safety_section_measures_the_brake(tree: Path) -> None:

@@ -3,8 +3,9 @@
 Extra files (``RESULTS/compare/``, each a ``python -m evaluate.compare`` report, produced by
 ``python -m evaluate.results --run`` when missing or stale, or by the command ``EXTRA_RUNS`` gives):
 
-- ``reference_N{N}_K3_holonomic.json``: the oracle (``planners/oracle.py``) beside RVO and GAP, and at N = 3
-  the paper-literal variants ``rvo-keep`` and ``gap-greedy`` (``planners/variants.py``). These rows fill in the
+- ``reference_N{N}_K3_holonomic.json``: the oracle (``planners/oracle.py``) and its fixed-labeling variant
+  ``oracle-labeled`` beside RVO and GAP, and at N = 3 the paper-literal variants ``rvo-keep`` and ``gap-greedy``
+  (``planners/variants.py``). These rows fill in the
   configuration's methods; the "Reference rows" section compares them on the episodes both methods solved.
 - ``safety_{mode}_N{N}_K3_holonomic.json``: RVO, MARL+RVO and the older assignment-shaped MARL+RVO under
   ``--safety vo`` (the paper's layer alone: the min projection without the braking fallback) and under
@@ -102,7 +103,8 @@ def extra_runs() -> tuple[ExtraRun, ...]:
     from envs.config import SAFETY_MODES
 
     runs = [ExtraRun("reference", ConfigKey(3, PAPER_OBSTACLES, "holonomic"), ("oracle", "rvo", "gap", *VARIANTS))]
-    runs += [ExtraRun("reference", ConfigKey(n, PAPER_OBSTACLES, "holonomic"), ("oracle", "rvo", "gap")) for n in (4, 5)]
+    runs += [ExtraRun("reference", ConfigKey(n, PAPER_OBSTACLES, "holonomic"), ("oracle", "oracle-labeled", "rvo", "gap"))
+             for n in (4, 5)]
     for n in (3, 4, 5):
         key = ConfigKey(n, PAPER_OBSTACLES, "holonomic")
         if VO_ONLY in SAFETY_MODES:
@@ -191,8 +193,11 @@ def section_reference(results: Results, episodes: int, workers: int = 2) -> list
              "The oracle assigns goals by the Hungarian method on path length (straight line when free, else the "
              "shortest lattice path shortened by line of sight) and drives every path at full speed, with no "
              "coordination beyond the world's min safety layer: a floor for time to goal that a learned method can "
-             "aim at. `rvo-keep` is RVO with the paper's rule for duplicate goals, `gap-greedy` GAP with the greedy "
-             "assignment at full speed. Differences are on the episodes both methods solved.", ""]
+             "aim at. `oracle-labeled` drives the same paths with one fixed labeling (robot i takes goal i in every "
+             "scene): what a start-independent labeling, the one conflict-free convention open to robots that do "
+             "not sense each other's starts, costs with perfect paths. `rvo-keep` is RVO with the paper's rule for "
+             "duplicate goals, `gap-greedy` GAP with the greedy assignment at full speed. Differences are on the "
+             "episodes both methods solved.", ""]
     keys = [k for k in ordered_configs(results) if any(m in results.configs[k].methods for m in REFERENCE_METHODS)]
     for key in keys:
         entry = results.configs[key]
@@ -205,7 +210,7 @@ def section_reference(results: Results, episodes: int, workers: int = 2) -> list
                          f"`{entry.methods[m].path.name}`"] for m in shown])
         lines += ["", "Measured differences:", ""]
         pairs = [("rvo-keep", "rvo"), ("gap-greedy", "gap"), ("oracle", "rvo"), ("oracle", "gap"),
-                 ("oracle", "marl-rvo")]
+                 ("oracle", "marl-rvo"), ("oracle-labeled", "rvo"), ("oracle-labeled", "marl-rvo")]
         items = [difference(entry.methods[a], entry.methods[b]) for a, b in pairs
                  if a in entry.methods and b in entry.methods]
         lines += [f"- {item}." for item in items] or ["- none (a pair is missing)."]
