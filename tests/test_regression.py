@@ -66,7 +66,7 @@ LEARNED_PINNED = {
     ("marl-rvo", 3, 2, "unicycle"): (0, 0, 30000),
     ("marl-rvo", 3, 3, "holonomic"): (0, 90, 6010),
     ("marl-rvo", 3, 3, "unicycle"): (0, 0, 30000),
-    ("marl-rvo", 3, 4, "holonomic"): (0, 90, 6150),
+    ("marl-rvo", 3, 4, "holonomic"): (0, 95, 4575),
     ("marl-rvo", 3, 4, "unicycle"): (0, 0, 30000),
     ("marl-rvo", 4, 3, "holonomic"): (0, 57, 15137),
     ("marl-rvo", 5, 3, "holonomic"): (0, 0, 30000),

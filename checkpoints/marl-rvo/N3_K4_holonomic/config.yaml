@@ -36,7 +36,6 @@ algo:
   shaping_weight: 1.0
   dense_weight: 1.0
   shaping_precision: 1.0
-  heading_range: 0.0
   noise_start: 0.3
   noise_end: 0.15
   exploration_fraction: 0.1
@@ -46,6 +45,6 @@ algo:
   num_envs: 64
   save_replay: false
   torch_threads: 1
-  seed: 0
+  seed: 1
   critic: team
   n_step: 3
