@@ -20,7 +20,6 @@ from evaluate.bench_maddpg import measure_update_speed
 from toolkit import rewards
 from toolkit.maddpg import MADDPG, Batch, MADDPGConfig, MADDPGTrainer, ReplayBuffer
 from toolkit.policy import make_policy
-from toolkit.networks import observation_view
 
 torch.set_num_threads(1)
 N, OBS, ACT = 3, 41, 3
@@ -311,63 +310,11 @@ def test_retired_options_load_at_their_only_value_and_are_refused_otherwise() ->
            "shaping_per_robot": False, "goal_fine_scale": 0.0, "target_noise_clip": 0.5, "shaping_potential": "assignment",
            "dense_weight": 1.0, "dense_per_robot": True, "hidden": 64, "heading_range": 0.0}
     config = MADDPGConfig.from_dict(old)
-    assert config.reward_signal == "assignment" and config.network == "mlp" and config.goal_order == "global"
-    with pytest.raises(ValueError, match="effort_weight"):
-        MADDPGConfig.from_dict({**old, "effort_weight": 0.1})
+    assert config.reward_signal == "assignment" and config.network == "mlp"
     with pytest.raises(ValueError, match="goal_order"):
-        MADDPGConfig.from_dict({**old, "goal_order": "sorted"})
-
-
-# --- goal order ----------------------------------------------------------------------------------------
-@pytest.mark.parametrize("critic", ["team", "per-robot"])
-def test_nearest_first_goal_slots_make_the_mlps_blind_to_goal_labels(critic: str) -> None:
-    """With ``goal_order: nearest`` relabeling the goals changes neither an MLP actor's actions nor its critic's
-    values, and every robot's slots are sorted by its own distance; in the global order they do change (so a
-    fixed robot-to-goal labeling is expressible there, and is what the shipped MLPs learned)."""
-    from envs.observation import GOAL_FEATURES, OWN_FEATURES
-
-    identity, goal_order = np.arange(4), np.array([3, 1, 0, 2])
-    world, other = _relabeled_world(identity, goal_order, np.arange(3))
-    obs, obs_other = (torch.as_tensor(w.observations()) for w in (world, other))
-    joint = torch.rand(obs.shape[0], 4, 3) * 2 - 1
-    for order, blind in (("nearest", True), ("global", False)):
-        torch.manual_seed(0)
-        agent = MADDPG(4, obs.shape[-1], 3, MADDPGConfig(share_parameters=True, critic=critic, goal_order=order))
-        actions, actions_other = agent.actors(obs)[0], agent.actors(obs_other)[0]
-        q, q_other = agent.q_values(agent.critics, obs, joint), agent.q_values(agent.critics, obs_other, joint)
-        assert torch.allclose(actions, actions_other, atol=1e-6) is blind
-        assert torch.allclose(q, q_other, atol=1e-6) is blind
-    view = observation_view(obs, goal_order="nearest")[..., OWN_FEATURES:OWN_FEATURES + 4 * GOAL_FEATURES]
-    distances = view.unflatten(-1, (4, GOAL_FEATURES))[..., :2].norm(dim=-1)  # (B, N, M)
-    assert (distances.diff(dim=-1) >= 0).all()
-    np.testing.assert_allclose(distances.numpy(), np.sort(world.goal_distances(), axis=-1), atol=1e-5)
-
-
-def test_goal_teammate_columns_are_the_nearest_sensed_teammates_distance_to_each_goal() -> None:
-    """The appended column of goal slot j is min over *sensed* teammates of their distance to goal j (the
-    world's own robot-goal distances), 2 m where none is sensed; an MLP pair with it trains and acts."""
-    from toolkit.networks import NO_TEAMMATE
-
-    world = World(WorldConfig(robots=4, obstacles=2, sensing_radius=0.6), num_envs=8, seed=3)
-    world.reset(seed=3)
-    obs = torch.as_tensor(world.observations())
-    view = observation_view(obs, goal_teammate=True)
-    assert view.shape[-1] == obs.shape[-1] + 4 and torch.equal(view[..., :obs.shape[-1]], obs)
-    gaps = np.linalg.norm(world.positions[:, :, None] - world.positions[:, None], axis=-1) - world.config.robot_radius
-    distances = world.goal_distances()  # (B, robot, goal)
-    expected = np.full((8, 4, 4), NO_TEAMMATE)
-    for b, i, j in itertools.product(range(8), range(4), range(4)):
-        sensed = [m for m in range(4) if m != i and gaps[b, i, m] <= world.config.sensing_radius]
-        if sensed:
-            expected[b, i, j] = min(NO_TEAMMATE, min(distances[b, m, j] for m in sensed))
-    assert (expected < NO_TEAMMATE).any() and (expected == NO_TEAMMATE).any()  # both cases occur
-    np.testing.assert_allclose(view[..., obs.shape[-1]:].numpy(), expected, atol=1e-5)
-    trainer = MADDPGTrainer(MADDPGConfig(share_parameters=True, critic="team", goal_order="nearest",
-                                         goal_teammate=True, num_envs=4, buffer_size=256, batch_size=32,
-                                         learning_starts=0), WorldConfig(robots=4, obstacles=2))
-    for _ in range(10):
-        trainer.train_step()
-    assert trainer.updates > 0 and trainer.act(trainer.world.observations()).shape == (4, 4, 3)
+        MADDPGConfig.from_dict({**old, "goal_order": "nearest"})
+    with pytest.raises(ValueError, match="goal_teammate"):
+        MADDPGConfig.from_dict({**old, "goal_teammate": True})
 
 
 def test_action_gain_reaches_full_force_before_tanh_saturates() -> None:

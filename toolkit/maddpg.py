@@ -29,13 +29,8 @@ Networks (``network``):
 Frame (``frame``): the networks read the world's observation as it is (``"world"``) or with every offset and
 velocity rotated into the robot's own heading (``"body"``, ``toolkit/networks.py`` ``to_body_frame``). The
 unicycle's actions are body-frame (forward force, torque), and in the world frame its MLP must learn the
-rotation itself (docs/TUNING.md, session 7). Goal order (``goal_order``): the goal slots in the world's global
-order (``"global"``) or each robot's nearest first (``"nearest"``, ``goals_nearest_first``): in the global order
-the MLPs learned one fixed robot-to-goal labeling instead of an assignment (docs/TUNING.md, session 9); with
-``goal_teammate`` each goal slot also reads how near the nearest sensed teammate is to that goal (a column per
-goal, as in the ``"set"`` goal tokens), the local cue for "that goal is being taken". All three are a
-parameter-free pre-hook of each network, so a checkpoint reads its observations its way wherever it is
-loaded.
+rotation itself (docs/TUNING.md, session 7). The rotation is a parameter-free pre-hook of each network, so a
+checkpoint runs in its frame wherever it is loaded.
 
 Training signal: the world's team reward (the paper's ``r_D``, ``r_r``, ``r_C``, plus the sparse success
 bonus and collision penalty when enabled) and the terms of ``toolkit/rewards.py`` (``reward_signal``:
@@ -81,8 +76,7 @@ import torch.nn as nn
 from envs.config import WorldConfig
 from envs.world import World
 from toolkit.dataclass_io import DictConfig
-from toolkit.networks import (FRAMES, GOAL_ORDERS, Entities, SetActor, SetCritic, mlp, observation_view,
-                              read_observations_as, view_width)
+from toolkit.networks import FRAMES, Entities, SetActor, SetCritic, mlp, read_in_frame, to_body_frame
 from toolkit.rewards import ASSIGNMENT_FREE, SIGNALS, TrainingSignal
 
 NETWORKS: tuple[str, ...] = ("set", "mlp")
@@ -90,8 +84,9 @@ CRITICS: tuple[str, ...] = ("per-robot", "team")
 # Options removed after their experiments (docs/TUNING.md) and the value every run used: an old meta.json
 # naming one of them at this value loads; any other value is an error (the run cannot be reproduced).
 RETIRED_OPTIONS: dict[str, Any] = {"target_noise": 0.0, "target_noise_clip": 0.5, "policy_delay": 1,
-                                   "goal_fine_scale": 0.0, "effort_weight": 0.0,
-                                   "shaping_per_robot": False, "reward_scale": 1.0, "heading_range": 0.0}
+                                   "goal_order": "global", "goal_teammate": False, "goal_fine_scale": 0.0,
+                                   "effort_weight": 0.0, "shaping_per_robot": False, "reward_scale": 1.0,
+                                   "heading_range": 0.0}
 RENAMED_OPTIONS: dict[str, str] = {"shaping_potential": "reward_signal"}
 
 
@@ -108,8 +103,6 @@ class MADDPGConfig(DictConfig):
     batch_size: int = 1024  # *paper*
     network: str = "mlp"  # "mlp" (*paper*: 2-layer MLPs) or "set" (size-agnostic, toolkit/networks.py)
     frame: str = "world"  # networks read offsets/velocities in the "world" frame or the robot's "body" frame
-    goal_order: str = "global"  # networks read goal slots in the world's "global" order or each robot's "nearest" first
-    goal_teammate: bool = False  # "mlp": each goal slot also reads the nearest sensed teammate's distance to it
     hidden: int = 128  # units per hidden layer (*paper*: 2-layer MLP, size not given; *ref* 64)
     heads: int = 4  # attention heads of the "set" actor
     actor_lr: float = 1e-3  # Adam (*paper*); *ref* 1e-2
@@ -172,8 +165,6 @@ class MADDPGConfig(DictConfig):
                 raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
         if self.frame not in FRAMES:
             raise ValueError(f"frame: unknown {self.frame!r}; valid: {list(FRAMES)}")
-        if self.goal_order not in GOAL_ORDERS:
-            raise ValueError(f"goal_order: unknown {self.goal_order!r}; valid: {list(GOAL_ORDERS)}")
         if self.network not in NETWORKS:
             raise ValueError(f"network: unknown {self.network!r}; valid: {list(NETWORKS)}")
         if self.reward_signal not in SIGNALS:
@@ -183,8 +174,6 @@ class MADDPGConfig(DictConfig):
                              "team reward, the same for every robot)")
         if self.critic not in CRITICS:
             raise ValueError(f"critic: unknown {self.critic!r}; valid: {list(CRITICS)}")
-        if self.network == "set" and self.goal_teammate:
-            raise ValueError("goal_teammate: the 'set' networks' goal tokens already carry it; it is for 'mlp'")
         if self.network == "set" and self.per_robot_rewards:
             raise ValueError("network: 'set' has one team critic; per-robot rewards (dense_per_robot) need 'mlp'")
         if self.critic == "team" and self.per_robot_rewards:
@@ -296,11 +285,9 @@ class TeamCritic(nn.Module):
 def build_actor(robots: int, obs_dim: int, action_dim: int, config: MADDPGConfig) -> nn.Module:
     """The configured actor: ``forward(obs (b, N, obs_dim)) -> (actions, pre_tanh)``, both ``(b, N, A)``."""
     if config.network == "set":
-        actor = read_observations_as(SetActor(action_dim, config.hidden, config.heads), config.frame, config.goal_order)
+        actor = read_in_frame(SetActor(action_dim, config.hidden, config.heads), config.frame)
     else:
-        width = view_width(obs_dim, robots, config.goal_teammate)
-        actor = read_observations_as(Actors(robots, width, action_dim, config.hidden, config.share_parameters),
-                                     config.frame, config.goal_order, config.goal_teammate)
+        actor = read_in_frame(Actors(robots, obs_dim, action_dim, config.hidden, config.share_parameters), config.frame)
     return with_action_gain(actor, config.action_gain)
 
 
@@ -314,14 +301,13 @@ def with_action_gain(actor: nn.Module, gain: float) -> nn.Module:
 
 
 def build_critic(robots: int, obs_dim: int, action_dim: int, config: MADDPGConfig) -> nn.Module:
-    width = view_width(obs_dim, robots, config.goal_teammate)
     if config.network == "set":
         critic: nn.Module = SetCritic(action_dim, config.hidden)
     elif config.critic == "team":
-        critic = TeamCritic(robots, width, action_dim, config.hidden)
+        critic = TeamCritic(robots, obs_dim, action_dim, config.hidden)
     else:
-        critic = Critics(robots, width, action_dim, config.hidden, config.share_parameters)
-    return read_observations_as(critic, config.frame, config.goal_order, config.goal_teammate)
+        critic = Critics(robots, obs_dim, action_dim, config.hidden, config.share_parameters)
+    return read_in_frame(critic, config.frame)
 
 
 def member_networks(module: nn.Module) -> list[nn.Module]:
@@ -470,8 +456,8 @@ class MADDPG(nn.Module):
         """What the networks read: the observation itself, or (``"set"``) its entities, split once and shared
         by every network that reads the same observations in an update."""
         if not self.entity_inputs:
-            return obs  # the networks' pre-hooks apply the view (frame, goal order)
-        return Entities(observation_view(obs, self.config.frame, self.config.goal_order))
+            return obs  # the networks' pre-hooks rotate it when frame is "body"
+        return Entities(to_body_frame(obs) if self.config.frame == "body" else obs)
 
     def bellman_targets(self, batch: Batch, next_inputs: Any = None) -> torch.Tensor:
         """``y = r + gamma (1 - done) Q'(o', mu'(o'))``, ``(b, 1)`` (team critic) or ``(b, N)``; with ``n_step > 1``

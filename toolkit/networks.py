@@ -74,69 +74,15 @@ def to_body_frame(obs: torch.Tensor) -> torch.Tensor:
     return obs * (1.0 + mask * (c - 1.0)) + (obs @ perpendicular) * (mask * s)
 
 
-GOAL_ORDERS = ("global", "nearest")  # the order in which the networks read each robot's goal slots
-
-
-def goals_nearest_first(obs: torch.Tensor) -> torch.Tensor:
-    """Per-robot observations ``(..., N, obs_dim)`` with each robot's ``N`` goal slots (columns
-    ``7 .. 7 + 4 N``, layout in ``envs/observation.py``) reordered by that robot's distance to them, nearest
-    first (ties keep the global order).
-
-    In the world's global goal order a shared actor with a robot index can solve every episode with one
-    fixed labeling (robot n always takes goal pi(n), whatever the positions): the team reward is then
-    maximised without learning any assignment. Nearest-first slots carry no goal identity, so the networks
-    can tell goals apart only by where they are. A per-robot sort of its own inputs, not a matching: no
-    robot's choice depends on another's here."""
-    robots = obs.shape[-2]
-    start, stop = OWN_FEATURES, OWN_FEATURES + GOAL_FEATURES * robots
-    goals = obs[..., start:stop].unflatten(-1, (robots, GOAL_FEATURES))  # (..., N, M, 4)
-    distance = goals[..., 0].square() + goals[..., 1].square()  # (..., N, M)
-    order = torch.sort(distance, dim=-1, stable=True).indices
-    ordered = torch.take_along_dim(goals, order[..., None], dim=-2)
-    return torch.cat([obs[..., :start], ordered.flatten(-2), obs[..., stop:]], dim=-1)
-
-
-def goal_teammate_columns(obs: torch.Tensor) -> torch.Tensor:
-    """``(..., N, M)``: for each goal slot of each robot's observation, the nearest sensed teammate's distance
-    to that goal (``teammate_goal_distances``), in the slots' order. Rotation-invariant."""
-    robots = obs.shape[-2]
-    goal_start, robot_start = OWN_FEATURES, OWN_FEATURES + GOAL_FEATURES * robots
-    goals = obs[..., goal_start:robot_start].unflatten(-1, (robots, GOAL_FEATURES))
-    teammates = obs[..., robot_start:robot_start + ROBOT_FEATURES * (robots - 1)].unflatten(
-        -1, (robots - 1, ROBOT_FEATURES))
-    return teammate_goal_distances(goals[..., :2], teammates[..., :2], teammates[..., 4] > 0.5)
-
-
-def view_width(obs_dim: int, robots: int, goal_teammate: bool = False) -> int:
-    """Width of ``observation_view``'s output for ``obs_dim``-wide observations of ``robots`` robots."""
-    return obs_dim + (robots if goal_teammate else 0)
-
-
-def observation_view(obs: torch.Tensor, frame: str = "world", goal_order: str = "global",
-                     goal_teammate: bool = False) -> torch.Tensor:
-    """The observation as the networks read it, ``(..., N, obs_dim) -> (..., N, view_width)``: goals reordered
-    (``goal_order``), rotated (``frame``), then (``goal_teammate``) one column per goal slot appended: the
-    nearest sensed teammate's distance to that goal (what the ``"set"`` networks' goal tokens carry)."""
-    if goal_order == "nearest":
-        obs = goals_nearest_first(obs)
-    view = to_body_frame(obs) if frame == "body" else obs
-    return torch.cat([view, goal_teammate_columns(obs)], dim=-1) if goal_teammate else view
-
-
-def read_observations_as(net: nn.Module, frame: str = "world", goal_order: str = "global",
-                         goal_teammate: bool = False) -> nn.Module:
-    """``net`` reading its first input (an observation tensor) through ``observation_view``: in a
-    parameter-free forward pre-hook, so the network's parameters and state-dict keys are unchanged and a
-    checkpoint reads its observations this way wherever it is loaded. Already-split ``Entities`` pass
-    through (``MADDPG.inputs`` applies the view before splitting)."""
+def read_in_frame(net: nn.Module, frame: str) -> nn.Module:
+    """``net`` reading its first input (an observation tensor) in ``frame``; ``"body"`` rotates it with
+    ``to_body_frame`` in a forward pre-hook, so the network's parameters and state-dict keys are unchanged.
+    Already-split ``Entities`` pass through (``MADDPG.inputs`` rotates before splitting)."""
     if frame not in FRAMES:
         raise ValueError(f"frame: unknown {frame!r}; valid: {list(FRAMES)}")
-    if goal_order not in GOAL_ORDERS:
-        raise ValueError(f"goal_order: unknown {goal_order!r}; valid: {list(GOAL_ORDERS)}")
-    if (frame, goal_order, goal_teammate) != ("world", "global", False):
+    if frame == "body":
         net.register_forward_pre_hook(
-            lambda _module, args: ((observation_view(args[0], frame, goal_order, goal_teammate),) + args[1:]
-                                   if isinstance(args[0], torch.Tensor) else None))
+            lambda _module, args: (to_body_frame(args[0]),) + args[1:] if isinstance(args[0], torch.Tensor) else None)
     return net
 
 
@@ -174,8 +120,14 @@ class Entities:
         obstacles = obs[..., obstacle_start:].reshape(*lead, k, OBSTACLE_FEATURES)
         self.robot_mask = robots[..., 4] > 0.5
         self.obstacle_mask = obstacles[..., 3] > 0.5
-        goal_distance = goals[..., :2].norm(dim=-1, keepdim=True)
-        teammate = teammate_goal_distances(goals[..., :2], robots[..., :2], self.robot_mask)[..., None]
+        goal_offsets = goals[..., :2]
+        goal_distance = goal_offsets.norm(dim=-1, keepdim=True)
+        if n > 1:  # distance of each sensed teammate to each goal: |g - o| with both offsets from this robot
+            gap = (goal_offsets[..., :, None, :] - robots[..., None, :, :2]).norm(dim=-1)  # (..., M, N-1)
+            gap = gap.masked_fill(~self.robot_mask[..., None, :], NO_TEAMMATE)
+            teammate = gap.min(dim=-1).values.clamp(max=NO_TEAMMATE)[..., None]
+        else:
+            teammate = torch.full_like(goal_distance, NO_TEAMMATE)
         self.goals = torch.cat([goals, goal_distance, teammate], dim=-1)
         self.robots = torch.cat([robots[..., :4], robots[..., :2].norm(dim=-1, keepdim=True)], dim=-1)
         surface = obstacles[..., :2].norm(dim=-1, keepdim=True) - obstacles[..., 2:3]
@@ -183,18 +135,6 @@ class Entities:
 
 
 GOAL_TOKEN, ROBOT_TOKEN, OBSTACLE_TOKEN = 6, 5, 4
-
-
-def teammate_goal_distances(goal_offsets: torch.Tensor, teammate_offsets: torch.Tensor,
-                            teammate_mask: torch.Tensor) -> torch.Tensor:
-    """Distance (m) from each goal to the nearest *sensed* teammate, ``(..., M)``: ``|g - o|`` with goal offsets
-    ``(..., M, 2)`` and teammate offsets ``(..., N-1, 2)`` both taken from the observing robot;
-    ``NO_TEAMMATE`` where no teammate is sensed (``teammate_mask (..., N-1)``), and clamped to it."""
-    if teammate_offsets.shape[-2] == 0:
-        return torch.full(goal_offsets.shape[:-1], NO_TEAMMATE, dtype=goal_offsets.dtype)
-    gap = (goal_offsets[..., :, None, :] - teammate_offsets[..., None, :, :]).norm(dim=-1)  # (..., M, N-1)
-    gap = gap.masked_fill(~teammate_mask[..., None, :], NO_TEAMMATE)
-    return gap.min(dim=-1).values.clamp(max=NO_TEAMMATE)
 
 
 def as_entities(obs: "torch.Tensor | Entities") -> Entities:
