@@ -315,23 +315,8 @@ def test_retired_options_load_at_their_only_value_and_are_refused_otherwise() ->
         MADDPGConfig.from_dict({**old, "goal_order": "nearest"})
     with pytest.raises(ValueError, match="goal_teammate"):
         MADDPGConfig.from_dict({**old, "goal_teammate": True})
-
-
-def test_action_gain_reaches_full_force_before_tanh_saturates() -> None:
-    """``action_gain`` g: actions are clamp(g tanh(pre), -1, 1), in training (stored, explored around) and in a
-    loaded checkpoint alike (both build the actor with build_actor); g < 1 or not finite is refused."""
-    trainer = MADDPGTrainer(MADDPGConfig(share_parameters=True, critic="team", action_gain=1.25, num_envs=4,
-                                         buffer_size=256, batch_size=32, learning_starts=0), WorldConfig(robots=3))
-    obs = torch.as_tensor(trainer.world.observations()) * 40.0  # large inputs: some pre-activations beyond tanh 0.8
-    actions, pre = trainer.agent.actors(obs)
-    assert torch.equal(actions, (1.25 * torch.tanh(pre)).clamp(-1.0, 1.0))
-    assert ((actions.abs() == 1.0) & (torch.tanh(pre).abs() < 1.0)).any()  # full force at tanh < 1
-    plain = MADDPG(3, obs.shape[-1], 3, MADDPGConfig(share_parameters=True, critic="team"))
-    plain.actors.load_state_dict(trainer.agent.actors.state_dict())  # same parameters, no gain
-    assert torch.equal(plain.actors(obs)[0], torch.tanh(pre))
-    for bad in (0.5, float("inf")):
-        with pytest.raises(ValueError, match="action_gain"):
-            MADDPGConfig(action_gain=bad)
+    with pytest.raises(ValueError, match="action_gain"):
+        MADDPGConfig.from_dict({**old, "action_gain": 1.25})
 
 
 # --- size-agnostic networks --------------------------------------------------------------------------

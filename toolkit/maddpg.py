@@ -65,7 +65,6 @@ Design choices (documented here once):
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any, Callable, ClassVar, Mapping
 
@@ -86,7 +85,7 @@ CRITICS: tuple[str, ...] = ("per-robot", "team")
 RETIRED_OPTIONS: dict[str, Any] = {"target_noise": 0.0, "target_noise_clip": 0.5, "policy_delay": 1,
                                    "goal_order": "global", "goal_teammate": False, "goal_fine_scale": 0.0,
                                    "effort_weight": 0.0, "shaping_per_robot": False, "reward_scale": 1.0,
-                                   "heading_range": 0.0}
+                                   "heading_range": 0.0, "action_gain": 1.0}
 RENAMED_OPTIONS: dict[str, str] = {"shaping_potential": "reward_signal"}
 
 
@@ -110,7 +109,6 @@ class MADDPGConfig(DictConfig):
     tau: float = 0.01  # soft target update, *ref*
     grad_clip: float = 0.5  # max gradient norm per network, *ref*
     actor_reg: float = 1e-3  # weight of mean(pre_tanh^2) in the actor loss, *ref*
-    action_gain: float = 1.0  # actions = clamp(gain * tanh(pre), -1, 1): > 1 reaches full force before tanh saturates
     reward_signal: str = "nearest"  # terms of toolkit/rewards.py: "nearest", "chamfer" (assignment-free), "assignment"
     shaping_weight: float = 0.0  # potential-based shaping on reward_signal's potential; 0 = off
     dense_weight: float = 0.0  # NOT potential-based: + dense_weight * reward_signal's terms of s' per step
@@ -154,8 +152,6 @@ class MADDPGConfig(DictConfig):
             raise ValueError(f"gamma: must lie in [0, 1), got {self.gamma}")
         if not 0.0 < self.tau <= 1.0:
             raise ValueError(f"tau: must lie in (0, 1], got {self.tau}")
-        if not (math.isfinite(self.action_gain) and self.action_gain >= 1.0):
-            raise ValueError(f"action_gain: must be a finite number >= 1, got {self.action_gain}")
         for name in ("actor_lr", "critic_lr", "grad_clip"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}: must be > 0, got {getattr(self, name)}")
@@ -285,19 +281,8 @@ class TeamCritic(nn.Module):
 def build_actor(robots: int, obs_dim: int, action_dim: int, config: MADDPGConfig) -> nn.Module:
     """The configured actor: ``forward(obs (b, N, obs_dim)) -> (actions, pre_tanh)``, both ``(b, N, A)``."""
     if config.network == "set":
-        actor = read_in_frame(SetActor(action_dim, config.hidden, config.heads), config.frame)
-    else:
-        actor = read_in_frame(Actors(robots, obs_dim, action_dim, config.hidden, config.share_parameters), config.frame)
-    return with_action_gain(actor, config.action_gain)
-
-
-def with_action_gain(actor: nn.Module, gain: float) -> nn.Module:
-    """``actor`` whose actions are ``clamp(gain * tanh(pre), -1, 1)`` (a parameter-free forward hook; the buffer,
-    the critic and the world all see the clamped actions). With ``gain = 1`` full force needs ``tanh(pre) = 1``,
-    which ``actor_reg`` never allows: the holonomic robot reaches its top speed only on the diagonals."""
-    if gain != 1.0:
-        actor.register_forward_hook(lambda _module, _args, out: ((gain * out[0]).clamp(-1.0, 1.0), out[1]))
-    return actor
+        return read_in_frame(SetActor(action_dim, config.hidden, config.heads), config.frame)
+    return read_in_frame(Actors(robots, obs_dim, action_dim, config.hidden, config.share_parameters), config.frame)
 
 
 def build_critic(robots: int, obs_dim: int, action_dim: int, config: MADDPGConfig) -> nn.Module:
