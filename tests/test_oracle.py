@@ -13,7 +13,7 @@ from planners.assignment import greedy_resolved
 from planners.gap import GapConfig, plan_gap
 from planners.lattice import Lattice, Workspace
 from planners.oracle import OraclePolicy, plan_oracle
-from planners.variants import GapGreedyPolicy, RVOKeepPolicy
+from planners.variants import GapGreedyPolicy, OracleLabeledPolicy, RVOKeepPolicy
 from envs.world import World
 from planners.rvo import RVOPolicy
 from tests.audit import SweptAudit
@@ -45,6 +45,27 @@ def test_assignment_minimises_the_total_path_length() -> None:
                            scenarios.obstacle_radii[s], config)
         best = min(plan.cost[np.arange(5), list(p)].sum() for p in itertools.permutations(range(5)))
         assert plan.length == pytest.approx(best)
+
+
+def test_fixed_labeling_keeps_robot_i_on_goal_i_and_is_never_shorter() -> None:
+    """``oracle-labeled`` plans robot i -> goal i (the same paths), never shorter in total than the oracle's
+    assignment and longer in most scenes; its episodes end with that labeling, collision-free."""
+    config = WorldConfig(robots=4, obstacles=3)
+    scenarios = sample_scenarios(config, np.random.default_rng(3), 20)
+    longer = 0
+    for s in range(len(scenarios)):
+        args = (scenarios.starts[s], scenarios.goals[s], scenarios.obstacle_centres[s], scenarios.obstacle_radii[s],
+                config)
+        best, labeled = plan_oracle(*args), plan_oracle(*args, fixed_labeling=True)
+        assert labeled.assignment.tolist() == [0, 1, 2, 3]
+        assert labeled.length == pytest.approx(labeled.cost[np.arange(4), np.arange(4)].sum())
+        assert labeled.length >= best.length - 1e-9
+        longer += labeled.length > best.length + 1e-9
+    assert longer >= 10
+    result = evaluate(OracleLabeledPolicy(), WorldConfig(robots=3, obstacles=3), episodes=20)
+    covered = (result.assignment >= 0).all(axis=1)
+    assert result.collisions.sum() == 0 and covered.sum() >= 15
+    assert (result.assignment[covered] == np.arange(3)).all()
 
 
 def test_walled_in_goal_is_a_reported_failure() -> None:
