@@ -110,14 +110,16 @@ def assignment_summary(result: EvaluationResult) -> dict[str, Any]:
     the share that ended in a minimum-sum assignment, the mean cost ratio to it, and the share of the most
     common robot-to-goal permutation (1.0: one fixed labeling whatever the scene; a random fixed labeling of
     N robots matches the optimum in about 1/N! of scenes). None without such episodes."""
-    done = result.assignment_cost_ratio[~np.isnan(result.assignment_cost_ratio)]
     rows = result.assignment[(result.assignment >= 0).all(axis=1)]
-    if not done.size:
+    ratios = result.assignment_cost_ratio[~np.isnan(result.assignment_cost_ratio)]  # (a degenerate scene has none)
+    if not rows.size:
         return {"assignment_episodes": 0, "assignment_optimal_share": None, "assignment_cost_ratio": None,
                 "labeling_share": None}
     _, counts = np.unique(rows, axis=0, return_counts=True)
-    return {"assignment_episodes": int(done.size), "assignment_optimal_share": float((done <= 1.0 + 1e-9).mean()),
-            "assignment_cost_ratio": float(done.mean()), "labeling_share": float(counts.max() / done.size)}
+    return {"assignment_episodes": int(len(rows)),
+            "assignment_optimal_share": float((ratios <= 1.0 + 1e-9).mean()) if ratios.size else None,
+            "assignment_cost_ratio": float(ratios.mean()) if ratios.size else None,
+            "labeling_share": float(counts.max() / len(rows))}
 
 
 def summarize(result: EvaluationResult, dt: float, robots: int) -> dict[str, Any]:

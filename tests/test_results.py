@@ -164,8 +164,9 @@ def test_reference_and_ablation_rows_are_not_peers_of_the_papers_claims(tree: Pa
     assert claim.verdict == "holds"
     assert "Oracle" not in claim.evidence[0] and METHODS["rvo-keep"].label not in claim.evidence[0]
     assert METHODS["marl-assigned"].label not in claim.evidence[0] and "RVO 2.70 s" in claim.evidence[0]
-    assert {m.name for m in METHODS.values() if m.role != "paper"} == {"oracle", "rvo-keep", "gap-greedy",
-                                                                        "marl-rvo-assigned", "marl-assigned"}
+    assert {m.name for m in METHODS.values() if m.role != "paper"} == {"oracle", "oracle-labeled", "rvo-keep",
+                                                                        "gap-greedy", "marl-rvo-assigned",
+                                                                        "marl-assigned"}
 
 
 def test_missing_and_stale_configurations_are_listed_with_their_command(tree: Path) -> None:

@@ -132,12 +132,17 @@ def merge_results(results: list[EvaluationResult]) -> EvaluationResult:
 
 def assignment_cost_ratios(scenarios: Scenario, assignment: np.ndarray) -> np.ndarray:
     """``(B,)``: each episode's robot-to-goal labeling ``assignment (B, N)`` scored by its sum of straight-line
-    start-to-goal distances over the minimum-sum assignment's; NaN where ``assignment`` is -1."""
+    start-to-goal distances over the minimum-sum assignment's; NaN where ``assignment`` is -1, and 1 in a
+    scene whose robots all start on goals (both sums 0; NaN if only the minimum is 0)."""
     ratios = np.full(len(scenarios), np.nan)
     robots = np.arange(assignment.shape[1])
     for i in np.flatnonzero((assignment >= 0).all(axis=1)):
         cost = euclidean_cost(scenarios.starts[i], scenarios.goals[i])
-        ratios[i] = cost[robots, assignment[i]].sum() / cost[robots, min_sum(cost)].sum()
+        labeled, best = cost[robots, assignment[i]].sum(), cost[robots, min_sum(cost)].sum()
+        if best > 0.0:
+            ratios[i] = labeled / best
+        elif labeled == 0.0:
+            ratios[i] = 1.0
     return ratios
 
 
