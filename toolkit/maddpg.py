@@ -426,7 +426,7 @@ class MADDPG(nn.Module):
         for p in list(self.target_actors.parameters()) + list(self.target_critics.parameters()):
             p.requires_grad_(False)
         # Adam is elementwise, so one optimizer over all robots' networks equals one per robot. The fused
-        # kernel does the whole step in one pass per tensor (about 14% of an N = 3 update round on this CPU).
+        # kernel does the whole step in one pass per tensor (update rounds/s: docs/TUNING.md, session 9).
         self.actor_optimizer = torch.optim.Adam(self.actors.parameters(), lr=config.actor_lr, fused=True)
         self.critic_optimizer = torch.optim.Adam(self.critics.parameters(), lr=config.critic_lr, fused=True)
         self.updates = 0
