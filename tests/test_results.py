@@ -322,7 +322,7 @@ def test_figures_option_calls_each_figure_module_with_the_arguments_it_declares(
     assert training_curves.document_argv(tree / "results") == [
         "--runs", str(tree / "results" / "training" / "*"), "--max-steps", str(training_curves.CURVE_STEPS)]
     assert training_time.document_argv(tree / "results") == [
-        "--runs", str(tree / "results" / "training" / "*_K3_holonomic_s0"), "--target", "0.9"]
+        "--runs", str(tree / "results" / "training" / "*_K3_holonomic_s*"), "--target", "0.9"]
 
 
 def test_every_figure_module_is_found() -> None:

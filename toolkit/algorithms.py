@@ -67,6 +67,9 @@ class Trainer(Protocol):
     def load(self, model: Mapping[str, torch.Tensor], training: Mapping[str, Any] | None,
              replay: Mapping[str, torch.Tensor] | None = None) -> None: ...
 
+    def warm_start(self, model: Mapping[str, torch.Tensor], parent_meta: Mapping[str, Any]) -> None:
+        """Load a parent checkpoint's networks (its ``model`` and ``meta``) to start a new run."""
+
 
 @dataclass(frozen=True)
 class Algorithm:

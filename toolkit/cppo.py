@@ -204,6 +204,10 @@ class CPPOTrainer:
     def replay_state(self) -> None:
         return None
 
+    def warm_start(self, model: Mapping[str, torch.Tensor], parent_meta: Mapping[str, Any]) -> None:
+        """Start from a parent checkpoint's policy (``--init-from``): same shapes only."""
+        self.load(model, None)
+
     def load(self, model: Mapping[str, torch.Tensor], training: Mapping[str, Any] | None,
              replay: Any = None) -> None:
         """Restore the policy (and, for resuming, its optimizer and the step counter). The rollout

@@ -680,6 +680,23 @@ class MADDPGTrainer:
         else:
             self._refill(self.config.learning_starts)
 
+    def warm_start(self, model: Mapping[str, torch.Tensor], parent_meta: Mapping[str, Any]) -> None:
+        """Start from a parent checkpoint's networks (``--init-from``). The ``"set"`` networks load for any
+        ``N`` and ``K``; the MLPs of another team size or obstacle count are widened first
+        (``toolkit/widen.py``). ``CheckpointError`` where the parent's networks cannot start this run."""
+        from toolkit.checkpoint import CheckpointError
+        from toolkit.widen import widen_mlp_state
+
+        world = parent_meta.get("world") or {}
+        parent = (world.get("robots"), world.get("obstacles"))
+        child = (self.world_config.robots, self.world_config.obstacles)
+        if self.config.network == "mlp" and parent != child:
+            try:
+                model = widen_mlp_state(model, parent_meta, child, self.config.to_dict(), self.action_dim)
+            except ValueError as error:
+                raise CheckpointError(f"warm start: {error}") from None
+        self.load(model, None)
+
     def _refill(self, transitions: int) -> None:
         while self.buffer.size < min(transitions, self.config.buffer_size):
             result = self._step_and_store(self.explore(self.obs))

@@ -239,9 +239,9 @@ def build_parser() -> argparse.ArgumentParser:
         "new run."))
     parser.add_argument("--init-from", type=Path, metavar="CHECKPOINT", help=(
         "Warm start: load the networks of this checkpoint (or of a run folder's best, else latest, checkpoint) "
-        "before training; with the size-agnostic 'set' networks it may come from another team size, obstacle "
-        "count or dynamics model (a curriculum), and the run records it as its parent. Default: freshly "
-        "initialised networks."))
+        "before training; it may come from another team size or obstacle count (a curriculum: the 'set' "
+        "networks load as they are, the MLPs are widened, toolkit/widen.py) and, with the 'set' networks, "
+        "another dynamics model; the run records it as its parent. Default: freshly initialised networks."))
     parser.add_argument("--eval-every", type=int, help=(
         "Validation period in environment transitions; 0 runs only the final test. Default: the YAML's "
         "eval_every; with --resume, the run's own."))
@@ -365,7 +365,7 @@ class Run:
         if meta.get("algorithm") != self.config["algorithm"]:
             raise CheckpointError(f"--init-from {path}: a {meta.get('algorithm')!r} checkpoint cannot start a "
                                   f"{self.config['algorithm']!r} run")
-        self.trainer.load(checkpoint.model, None)
+        self.trainer.warm_start(checkpoint.model, meta)
         self.config["parent"] = {
             "checkpoint": str(checkpoint.path), "method": meta.get("method"),
             "key": ConfigKey.of(meta.get("world", {})).name,

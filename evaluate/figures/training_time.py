@@ -35,9 +35,10 @@ CSV_COLUMNS: tuple[str, ...] = ("run", "method", "robots", "obstacles", "dynamic
 
 
 def document_argv(results_dir: Path) -> list[str]:
-    """``evaluate.results --figures``: the full-budget runs of N = 3, 4, 5 (K = 3, holonomic, seed 0), time to
-    a 90% validation success rate (the project's target; warm-started runs with their parents' time)."""
-    return ["--runs", str(training_records(results_dir) / "*_K3_holonomic_s0"), "--target", "0.9"]
+    """``evaluate.results --figures``: the recorded full-budget runs of N = 3, 4, 5 (K = 3, holonomic, every
+    seed on record), time to a 90% validation success rate (the project's target; warm-started runs with
+    their parents' time)."""
+    return ["--runs", str(training_records(results_dir) / "*_K3_holonomic_s*"), "--target", "0.9"]
 
 
 _TOLERANCE = 1e-9  # success rates are ratios of episode counts: 0.9 * 0.9 must count as reaching 0.81
