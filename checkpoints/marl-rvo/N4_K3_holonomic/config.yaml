@@ -45,6 +45,16 @@ algo:
   num_envs: 64
   save_replay: false
   torch_threads: 1
-  seed: 1
+  seed: 0
   critic: team
   n_step: 3
+parent:
+  checkpoint: checkpoints/marl-rvo/N3_K3_holonomic
+  method: marl-rvo
+  key: N3_K3_holonomic
+  steps: 4500032
+  wall_time_s: 1419.98
+  chain_wall_time_s: 1419.98
+  files:
+    model.pt: 3b2711e6cf7554db6932ddb97d7e6ead08d94a661cd15ca8604d844029658b46
+    training.pt: 4efde4334361af8e2ea546880dfb95f1831e1c2ede68a1086b1517251ac992db

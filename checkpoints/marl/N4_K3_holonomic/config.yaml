@@ -48,3 +48,13 @@ algo:
   critic: team
   n_step: 3
 method: marl
+parent:
+  checkpoint: checkpoints/marl/N3_K3_holonomic
+  method: marl
+  key: N3_K3_holonomic
+  steps: 4750016
+  wall_time_s: 1598.199
+  chain_wall_time_s: 1598.199
+  files:
+    model.pt: 35acb7b8708d50ce343f48d9d2c2fc64d09aade800ac5dc1d8c0f3661d2ab1f3
+    training.pt: 4345653676014bd9d5eb9174eab7257c04e3c1a099d86206ae794b6d6ee8e696
