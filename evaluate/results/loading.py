@@ -267,7 +267,9 @@ def load_checkpoints(checkpoints_dir: Path) -> list[dict[str, Any]]:
             if not isinstance(run, dict):
                 raise ResultsError(f"{results_path}: not a training results.json (top level is not an object)")
             best = run.get("test_best") or run.get("test_latest") or {}
-            record.update(wall_time_s=run.get("wall_time_s"), test_success_rate=best.get("success_rate"),
+            record.update(wall_time_s=run.get("wall_time_s"),
+                          chain_wall_time_s=run.get("chain_wall_time_s", run.get("wall_time_s")),
+                          test_success_rate=best.get("success_rate"),
                           test_episodes=best.get("episodes"))
         records.append(record)
     return records

@@ -240,13 +240,18 @@ def section_training(results: Results, out_dir: Path) -> list[str]:
                 if r.get("test_success_rate") is not None else "not recorded")
         wall = f"{r['wall_time_s']:.0f}" if r.get("wall_time_s") is not None else "not recorded"
         at_ckpt = f"{r['checkpoint_wall_time_s']:.0f}" if r.get("checkpoint_wall_time_s") is not None else "–"
+        chain = f"{r['chain_wall_time_s']:.0f}" if r.get("chain_wall_time_s") is not None else "–"
         val = (f"{pct(validation.get('success_rate'))} of {validation.get('episodes')} at step {validation.get('step')}"
                if validation.get("success_rate") is not None else "–")
         notes = (f"[TRAINING.md]({Path(os.path.relpath(r['training_md'], out_dir)).as_posix()})"
                  if r["training_md"] is not None else "–")
-        rows.append([name(r["method"]), r["config"], str(r["seed"]), fmt(r["steps"]), wall, at_ckpt, val, test, notes])
+        rows.append([name(r["method"]), r["config"], str(r["seed"]), fmt(r["steps"]), wall, at_ckpt, chain, val, test,
+                     notes])
+    lines += ["The run's own wall time, and with every warm-start parent's (a curriculum's whole cost, what the 60-min "
+              "budget counts).", ""]
     lines += table(["method", "configuration", "seed", "steps at checkpoint", "training wall time (s)",
-                    "wall time at checkpoint (s)", "validation success", "test success", "notes"], rows)
+                    "wall time at checkpoint (s)", "with warm-start parents (s)", "validation success", "test success",
+                    "notes"], rows)
     lines += ["", "Commands:", ""]
     lines += [f"- {name(r['method'])} `{r['config']}`: `{r['command'] or 'not recorded'}`" for r in results.checkpoints]
     return lines
