@@ -216,7 +216,7 @@ def test_rendering_twice_gives_the_same_file(tree: Path) -> None:
     folder = tree / "checkpoints" / "marl-rvo" / "N3_K3_holonomic"
     write(folder / "meta.json", meta)
     write(folder / "TRAINING.md", "# how this checkpoint was trained\n")
-    write(folder / "results.json", {"steps": 1000, "wall_time_s": 1758.0,
+    write(folder / "results.json", {"steps": 1000, "wall_time_s": 1758.0, "chain_wall_time_s": 3000.0,  # a warm start
                                     "test_best": {"success_rate": 0.016, "episodes": 500}})
     out = tree / "docs" / "RESULTS.md"
     argv = ["--results", str(tree / "results"), "--checkpoints", str(tree / "checkpoints"), "--figures-dir",
@@ -231,7 +231,7 @@ def test_rendering_twice_gives_the_same_file(tree: Path) -> None:
     assert first.rstrip("\n").endswith("Hand-written *notes*, kept verbatim.\n\n| a | b |")
     assert "| `single_min_vs_mpe2` | single env steps/s, min projection, N3 K3, vs mpe2 simple_spread N3 | " \
            "1.2e+04 | 3000 | 4× | higher |" in first
-    assert ("| MARL+RVO | N3_K3_holonomic | 7 | 1000 | 1758 | 12 | 5.0% of 200 at step 1000 | 1.6% of 500 "
+    assert ("| MARL+RVO | N3_K3_holonomic | 7 | 1000 | 1758 | 12 | 3000 | 5.0% of 200 at step 1000 | 1.6% of 500 "
             "| [TRAINING.md](../checkpoints/marl-rvo/N3_K3_holonomic/TRAINING.md) |") in first
     assert "| minibatch | 1024 | 256 | no |" in first and "- minibatch: paper 1024, ours 256." in first
 
