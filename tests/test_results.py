@@ -321,8 +321,12 @@ def test_figures_option_calls_each_figure_module_with_the_arguments_it_declares(
     (record_dir / "evaluations.csv").write_text("step\n")
     assert training_curves.document_argv(tree / "results") == [
         "--runs", str(tree / "results" / "training" / "*"), "--max-steps", str(training_curves.CURVE_STEPS)]
+    curve_seed = tree / "results" / "training" / "marl-rvo_N3_K3_holonomic_s1"  # a short training-curve seed
+    curve_seed.mkdir()
+    (curve_seed / "evaluations.csv").write_text("step\n")
+    (curve_seed / "command.txt").write_text("python -m toolkit.train marl-rvo --out runs/curves/marl-rvo_N3_K3_holonomic_s1")
     assert training_time.document_argv(tree / "results") == [
-        "--runs", str(tree / "results" / "training" / "*_K3_holonomic_s*"), "--target", "0.9"]
+        "--runs", str(record_dir), "--target", "0.9"]
 
 
 def test_every_figure_module_is_found() -> None:

@@ -45,7 +45,7 @@ algo:
   num_envs: 64
   save_replay: false
   torch_threads: 1
-  seed: 0
+  seed: 1
   critic: team
   n_step: 3
 parent:
