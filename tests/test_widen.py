@@ -67,6 +67,15 @@ def test_a_widened_child_computes_the_parents_function_on_what_they_share(parent
 
 
 def test_a_new_robot_starts_as_the_mean_of_the_parents_robots() -> None:
+    # N_p = 3: the fourth robot acts as the parent does with the one-hot input (1/3, 1/3, 1/3)
+    parent_agent = _agent(3, 3, seed=0)
+    state = widen_mlp_state(parent_agent.state_dict(), _meta(3, 3), (4, 3), _meta(4, 3)["algo"], ACTION_DIM)
+    child = _agent(4, 3, seed=1)
+    child.load_state_dict(state)
+    obs = torch.randn(4, 4, observation_size(4, 3), generator=torch.Generator().manual_seed(4))
+    with torch.no_grad():
+        parent_input = torch.cat([_project(obs[:, 3:4], (4, 3), (3, 3)), torch.full((4, 1, 3), 1.0 / 3.0)], dim=-1)
+        torch.testing.assert_close(child.actors(obs)[0][:, 3], torch.tanh(parent_agent.actors.nets[0](parent_input))[:, 0])
     parent_agent = _agent(1, 3, seed=0)  # N_p = 1: the one-hot is a constant, so every child robot is the parent
     state = widen_mlp_state(parent_agent.state_dict(), _meta(1, 3), (3, 3), _meta(3, 3)["algo"], ACTION_DIM)
     child = _agent(3, 3, seed=1)

@@ -60,8 +60,8 @@ def critic_sources(parent: tuple[int, int], child: tuple[int, int], action_dim: 
     """Sources of the team critic's input columns: robot ``n``'s observation for every ``n``, then its action."""
     n_p, n_c = parent[0], child[0]
     obs_p, obs_map = observation_size(*parent), observation_sources(parent, child)
-    shifted = lambda columns, offset: np.where(columns == ZERO, ZERO, columns + offset)  # noqa: E731
-    blocks = [shifted(obs_map, n * obs_p) if n < n_p else np.full(obs_map.shape, ZERO) for n in range(n_c)]
+    blocks = [np.where(obs_map == ZERO, ZERO, obs_map + n * obs_p) if n < n_p else np.full(obs_map.shape, ZERO)
+              for n in range(n_c)]
     actions = np.arange(action_dim)
     blocks += [n_p * obs_p + n * action_dim + actions if n < n_p else np.full(action_dim, ZERO) for n in range(n_c)]
     return np.concatenate(blocks)
@@ -74,7 +74,7 @@ def widen_columns(weight: torch.Tensor, sources: np.ndarray, mean_columns: np.nd
     out[:, copied] = weight[:, sources[copied]]
     means = np.flatnonzero(sources == MEAN_INDEX)
     if means.size:
-        if mean_columns is None or not len(mean_columns):
+        if mean_columns is None:
             raise ValueError("a new one-hot column needs the parent's one-hot columns")
         out[:, means] = weight[:, mean_columns].mean(dim=1, keepdim=True)
     return out
@@ -100,15 +100,15 @@ def widen_mlp_state(model: Mapping[str, torch.Tensor], parent_meta: Mapping[str,
     if parent_meta.get("action_dim") != action_dim:
         raise ValueError(f"the parent acts with {parent_meta.get('action_dim')} action components, this run with "
                          f"{action_dim} (another dynamics model)")
-    one_hot = observation_size(*parent) + np.arange(parent[0])
-    maps = {**{name: (actor_sources(parent, child), one_hot) for name in ACTOR_FIRST_LAYERS},
-            **{name: (critic_sources(parent, child, action_dim), None) for name in CRITIC_FIRST_LAYERS}}
+    obs_p, n_p = observation_size(*parent), parent[0]
+    one_hot = obs_p + np.arange(n_p)
+    actor = (actor_sources(parent, child), one_hot, obs_p + n_p)  # sources, one-hot columns, parent input width
+    critic = (critic_sources(parent, child, action_dim), None, n_p * (obs_p + action_dim))
+    maps = {**dict.fromkeys(ACTOR_FIRST_LAYERS, actor), **dict.fromkeys(CRITIC_FIRST_LAYERS, critic)}
     state = dict(model)
-    for name, (sources, mean_columns) in maps.items():
+    for name, (sources, mean_columns, expected) in maps.items():
         if name not in state:
             raise ValueError(f"the parent checkpoint has no {name}")
-        expected = observation_size(*parent) + parent[0] if name in ACTOR_FIRST_LAYERS else \
-            parent[0] * (observation_size(*parent) + action_dim)
         if state[name].shape[1] != expected:
             raise ValueError(f"the parent's {name} reads {state[name].shape[1]} inputs, not the {expected} of "
                              f"N = {parent[0]}, K = {parent[1]}")
