@@ -183,6 +183,36 @@ def test_warm_started_runs_count_their_parents_wall_time(tmp_path) -> None:
     assert training_time.convergence(run, target=0.9).convergence_minutes == 12.0
 
 
+def test_a_record_holding_its_same_task_parent_shows_the_whole_chain(tmp_path) -> None:
+    """A run trained on from a checkpoint of its own task, with the parent's record in ``parent/``: the curve
+    (and the time to 90%) is the chain's, cut at the parent checkpoint the child started from; a parent of
+    another configuration (a curriculum stage) is not joined."""
+    import yaml
+
+    def child(name: str, robots: int) -> Path:
+        folder = write_run(tmp_path, name, "marl-rvo", 0, [(100, 30, 0.85, -30), (200, 60, 0.97, -14)], robots=robots)
+        config = yaml.safe_load((folder / "config.yaml").read_text())
+        config["parent"] = {"checkpoint": "checkpoints/marl-rvo/N3_K2_holonomic", "steps": 2000,
+                            "chain_wall_time_s": 600.0}
+        (folder / "config.yaml").write_text(yaml.safe_dump(config))
+        # the parent reached 0.9 at 600 s (its checkpoint, 2000 steps); its later rows were not trained on
+        write_run(folder, "parent", "marl-rvo", 0, [(1000, 300, 0.4, -90), (2000, 600, 0.92, -20), (3000, 900, 0.5, -40)])
+        return folder
+
+    chain = load_run(child("fine_tune", robots=3))
+    assert chain.steps.tolist() == [1000, 2000, 2100, 2200]
+    assert chain.wall_time_s.tolist() == [300.0, 600.0, 630.0, 660.0]
+    assert chain.success_rate.tolist() == [0.4, 0.92, 0.85, 0.97]
+    assert training_time.convergence(chain, target=0.9).convergence_minutes == 10.0  # in the parent, not 11.0
+    stage = load_run(child("curriculum", robots=4))  # an N = 3 parent of an N = 4 run: another task
+    assert stage.steps.tolist() == [100, 200] and stage.wall_time_s.tolist() == [630.0, 660.0]
+    config = yaml.safe_load((tmp_path / "fine_tune" / "config.yaml").read_text())
+    del config["parent"]["steps"]
+    (tmp_path / "fine_tune" / "config.yaml").write_text(yaml.safe_dump(config))
+    with pytest.raises(ValueError, match="without 'steps'"):
+        load_run(tmp_path / "fine_tune")
+
+
 # --- trajectories ------------------------------------------------------------------------------------
 @pytest.mark.slow
 def test_trajectories_record_the_evaluation_episodes(tmp_path) -> None:

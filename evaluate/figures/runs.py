@@ -5,6 +5,13 @@ A run folder holds ``config.yaml`` (``method``, ``world: {robots, obstacles, dyn
 periodic validation rows (``split == "val"``, ``checkpoint == "current"``); a step validated twice
 (e.g. around a ``--resume``) keeps its last row. World keys missing from ``config.yaml`` take the
 ``WorldConfig`` defaults, a missing ``algo.seed`` is 0 (as in ``toolkit.train``).
+
+A warm-started run's times include its parents' (``parent.chain_wall_time_s``). When its record also holds
+the parent's record in a ``parent/`` subfolder and the parent trained the same method in the same
+configuration (a run trained on from a checkpoint of its own task), the curve is the whole chain's: the
+parent's validations up to the checkpoint the child started from (``parent.steps``), then the child's,
+its steps counted on from there. A parent of another configuration (a curriculum stage) measures another
+task, so its curve is not joined.
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ from evaluate.figures.common import MissingInputs
 
 Structure = tuple[int, int, str]  # (robots, obstacles, dynamics)
 COMMITTED_RUNS = "results/training/*"  # the committed run records: the training figures' default --runs
+PARENT_RECORD = "parent"  # a run record's subfolder holding its warm-start parent's record (optional)
 REQUIRED_COLUMNS: tuple[str, ...] = ("step", "wall_time_s", "split", "checkpoint", "success_rate", "mean_return")
 
 
@@ -102,13 +110,35 @@ def load_run(path: Path) -> TrainingRun:
     def column(name: str) -> np.ndarray:
         return np.array([float(r[name]) for r in ordered], dtype=float)
 
-    return TrainingRun(path=path, method=str(config["method"]), robots=int(world.get("robots", defaults.robots)),
-                       obstacles=int(world.get("obstacles", defaults.obstacles)),
-                       dynamics=str(world.get("dynamics", defaults.dynamics)),
-                       seed=int((config.get("algo") or {}).get("seed", 0)),
-                       steps=np.array(sorted(rows), dtype=np.int64),
-                       wall_time_s=column("wall_time_s") + float((config.get("parent") or {}).get("chain_wall_time_s", 0.0)),
-                       success_rate=column("success_rate"), mean_return=column("mean_return"))
+    parent = config.get("parent") or {}
+    run = TrainingRun(path=path, method=str(config["method"]), robots=int(world.get("robots", defaults.robots)),
+                      obstacles=int(world.get("obstacles", defaults.obstacles)),
+                      dynamics=str(world.get("dynamics", defaults.dynamics)),
+                      seed=int((config.get("algo") or {}).get("seed", 0)),
+                      steps=np.array(sorted(rows), dtype=np.int64),
+                      wall_time_s=column("wall_time_s") + float(parent.get("chain_wall_time_s", 0.0)),
+                      success_rate=column("success_rate"), mean_return=column("mean_return"))
+    if parent and _is_run(path / PARENT_RECORD):
+        return _after_parent(load_run(path / PARENT_RECORD), run, parent)
+    return run
+
+
+def _after_parent(parent: TrainingRun, child: TrainingRun, recorded: dict) -> TrainingRun:
+    """``child``'s curve behind its same-task ``parent``'s, up to the parent checkpoint it started from
+    (``recorded``: the child's ``config.yaml`` ``parent`` entry); ``child`` unchanged for another task's parent."""
+    if (parent.method, parent.structure) != (child.method, child.structure):
+        return child
+    if "steps" not in recorded:
+        raise ValueError(f"{child.path / 'config.yaml'}: parent entry without 'steps' (the parent checkpoint's "
+                         f"transitions), so its curve cannot be joined to {child.path / PARENT_RECORD}")
+    start = int(recorded["steps"])
+    kept = parent.steps <= start
+    return TrainingRun(path=child.path, method=child.method, robots=child.robots, obstacles=child.obstacles,
+                       dynamics=child.dynamics, seed=child.seed,
+                       steps=np.concatenate([parent.steps[kept], child.steps + start]),
+                       wall_time_s=np.concatenate([parent.wall_time_s[kept], child.wall_time_s]),
+                       success_rate=np.concatenate([parent.success_rate[kept], child.success_rate]),
+                       mean_return=np.concatenate([parent.mean_return[kept], child.mean_return]))
 
 
 def load_runs(patterns: Sequence[str]) -> list[TrainingRun]:
