@@ -35,7 +35,7 @@ algo:
   reward_signal: nearest
   shaping_weight: 1.0
   dense_weight: 1.0
-  shaping_precision: 1.0
+  shaping_precision: 3.0
   noise_start: 0.3
   noise_end: 0.15
   exploration_fraction: 0.1
