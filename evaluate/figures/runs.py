@@ -19,9 +19,9 @@ from __future__ import annotations
 import csv
 import glob
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 import yaml
@@ -123,7 +123,7 @@ def load_run(path: Path) -> TrainingRun:
     return run
 
 
-def _after_parent(parent: TrainingRun, child: TrainingRun, recorded: dict) -> TrainingRun:
+def _after_parent(parent: TrainingRun, child: TrainingRun, recorded: dict[str, Any]) -> TrainingRun:
     """``child``'s curve behind its same-task ``parent``'s, up to the parent checkpoint it started from
     (``recorded``: the child's ``config.yaml`` ``parent`` entry); ``child`` unchanged for another task's parent."""
     if (parent.method, parent.structure) != (child.method, child.structure):
@@ -133,12 +133,10 @@ def _after_parent(parent: TrainingRun, child: TrainingRun, recorded: dict) -> Tr
                          f"transitions), so its curve cannot be joined to {child.path / PARENT_RECORD}")
     start = int(recorded["steps"])
     kept = parent.steps <= start
-    return TrainingRun(path=child.path, method=child.method, robots=child.robots, obstacles=child.obstacles,
-                       dynamics=child.dynamics, seed=child.seed,
-                       steps=np.concatenate([parent.steps[kept], child.steps + start]),
-                       wall_time_s=np.concatenate([parent.wall_time_s[kept], child.wall_time_s]),
-                       success_rate=np.concatenate([parent.success_rate[kept], child.success_rate]),
-                       mean_return=np.concatenate([parent.mean_return[kept], child.mean_return]))
+    return replace(child, steps=np.concatenate([parent.steps[kept], child.steps + start]),
+                   wall_time_s=np.concatenate([parent.wall_time_s[kept], child.wall_time_s]),
+                   success_rate=np.concatenate([parent.success_rate[kept], child.success_rate]),
+                   mean_return=np.concatenate([parent.mean_return[kept], child.mean_return]))
 
 
 def load_runs(patterns: Sequence[str]) -> list[TrainingRun]:
