@@ -124,6 +124,87 @@ def test_update_keeps_critics_trainable_and_moves_targets_softly() -> None:
     assert max(moved) < max(online)
 
 
+def reference_update(agent: MADDPG, nets: dict[str, torch.nn.Module], optimizers: dict[str, torch.optim.Optimizer],
+                     batch: Batch) -> None:
+    """The MADDPG round over separate tensors (``backward``, ``clip_grad_norm_`` per member network, fused Adam
+    per tensor, ``_foreach_lerp_`` targets) on copies ``nets`` of ``agent``'s networks."""
+    from toolkit.maddpg import member_networks
+
+    c = agent.config
+    shadow = MADDPG(agent.robots, agent.obs_dim, agent.action_dim, c)
+    for name, net in nets.items():
+        setattr(shadow, name, net)
+    targets = shadow.bellman_targets(batch)
+    for part, loss_of in (("critics", lambda: shadow.critic_loss(batch, targets)),
+                          ("actors", lambda: shadow.actor_losses(batch).sum())):
+        optimizers[part].zero_grad(set_to_none=True)
+        others = [q for q in nets["critics"].parameters()] if part == "actors" else []
+        for q in others:
+            q.requires_grad_(False)
+        loss_of().backward()
+        for q in others:
+            q.requires_grad_(True)
+        for member in member_networks(nets[part]):
+            torch.nn.utils.clip_grad_norm_(member.parameters(), c.grad_clip)
+        optimizers[part].step()
+    for target, source in (("target_actors", "actors"), ("target_critics", "critics")):
+        with torch.no_grad():
+            torch._foreach_lerp_(list(nets[target].parameters()), list(nets[source].parameters()), c.tau)
+
+
+@pytest.mark.parametrize("changes", [{"share": True, "critic": "team"}, {"share": False}, {"share": True}])
+def test_flat_parameter_update_is_the_per_tensor_update(changes: dict) -> None:
+    """One flat tensor per network (toolkit/flat_parameters.py) does what clip_grad_norm_ per member network, Adam
+    per tensor and the per-tensor soft update do: the parameters agree after 40 rounds, with clipping active."""
+    import copy
+
+    changes = dict(changes)
+    agent = small_agent(changes.pop("share"), grad_clip=0.05, **changes)
+    nets = {name: copy.deepcopy(getattr(agent, name)) for name in ("actors", "critics", "target_actors", "target_critics")}
+    for net in nets.values():
+        for p in net.parameters():  # plain per-tensor storage, not views of one flat tensor
+            p.data = p.data.clone()
+    optimizers = {"actors": torch.optim.Adam(nets["actors"].parameters(), lr=agent.config.actor_lr, fused=True),
+                  "critics": torch.optim.Adam(nets["critics"].parameters(), lr=agent.config.critic_lr, fused=True)}
+    for i in range(40):
+        batch = random_batch(64, seed=i)
+        metrics = agent.update(batch)
+        reference_update(agent, nets, optimizers, batch)
+    assert metrics["grad/critic_norm"] > agent.config.grad_clip  # the clipping was active
+    for name, net in nets.items():
+        for (key, ours), theirs in zip(getattr(agent, name).state_dict().items(), net.state_dict().values()):
+            torch.testing.assert_close(ours, theirs, rtol=1e-5, atol=1e-6, msg=f"{name}.{key}")
+
+
+def test_adam_state_of_separate_tensors_resumes_on_the_flat_weights() -> None:
+    """A training state saved before the weights were flat (one Adam entry per tensor) loads and goes on as the
+    per-tensor optimizer would."""
+    from toolkit.flat_parameters import flat_adam_state
+
+    agent = small_agent(True, critic="team")
+    for i in range(3):
+        agent.update(random_batch(32, seed=i))
+    state = agent.critic_optimizer.state_dict()
+    params = agent.flat["critics"].params
+    separate = {"state": {}, "param_groups": [{**state["param_groups"][0], "params": list(range(len(params)))}]}
+    offset = 0
+    for i, p in enumerate(params):
+        n = p.numel()
+        separate["state"][i] = {"step": state["state"][0]["step"].clone(),
+                                **{k: state["state"][0][k][offset:offset + n].view_as(p).clone() for k in ("exp_avg", "exp_avg_sq")}}
+        offset += n
+    merged = flat_adam_state(separate)
+    for key in ("exp_avg", "exp_avg_sq"):
+        assert torch.equal(merged["state"][0][key], state["state"][0][key])
+    assert merged["param_groups"][0]["params"] == [0] and float(merged["state"][0]["step"]) == 3.0
+    before = agent.flat["critics"].data.clone()
+    agent.critic_optimizer.load_state_dict(merged)
+    agent.update(random_batch(32, seed=9))  # the loaded state steps the flat weights, and the networks see it
+    assert float(agent.critic_optimizer.state_dict()["state"][0]["step"]) == 4.0
+    assert not torch.equal(agent.flat["critics"].data, before)
+    assert torch.equal(torch.cat([p.detach().reshape(-1) for p in agent.critics.parameters()]), agent.flat["critics"].data)
+
+
 def test_replay_buffer_wraps_around() -> None:
     buffer = ReplayBuffer(10, 2, 4, 3)
     for step in range(4):

@@ -74,7 +74,9 @@ import torch.nn as nn
 
 from envs.config import WorldConfig
 from envs.world import World
+from toolkit import flat_parameters
 from toolkit.dataclass_io import DictConfig
+from toolkit.flat_parameters import FlatParameters
 from toolkit.networks import FRAMES, Entities, SetActor, SetCritic, mlp, read_in_frame, to_body_frame
 from toolkit.rewards import ASSIGNMENT_FREE, SIGNALS, TrainingSignal
 
@@ -300,12 +302,6 @@ def member_networks(module: nn.Module) -> list[nn.Module]:
     return list(module.nets) if isinstance(module, (Actors, Critics)) else [module]
 
 
-def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
-    """``target <- (1 - tau) target + tau source``."""
-    with torch.no_grad():
-        torch._foreach_lerp_(list(target.parameters()), list(source.parameters()), tau)
-
-
 # --- replay buffer -------------------------------------------------------------------------------
 @dataclass
 class Batch:
@@ -334,13 +330,17 @@ class ReplayBuffer:
         """Store ``B`` transitions (arrays with the batch axis first; ``discounts`` ``(B,)``: the n-step
         ``gamma^k`` of each, unused by one-step targets)."""
         count = obs.shape[0]
-        index = (self.position + torch.arange(count)) % self.capacity
-        self.obs[index] = torch.as_tensor(obs, dtype=torch.float32)
-        self.actions[index] = torch.as_tensor(actions, dtype=torch.float32)
-        self.rewards[index] = torch.as_tensor(rewards, dtype=torch.float32)
-        self.next_obs[index] = torch.as_tensor(next_obs, dtype=torch.float32)
-        self.dones[index] = torch.as_tensor(dones, dtype=torch.float32)
-        self.discounts[index] = torch.as_tensor(discounts, dtype=torch.float32)
+        if count > self.capacity:
+            raise ValueError(f"ReplayBuffer.add: {count} transitions do not fit a buffer of {self.capacity}")
+        columns = {"obs": obs, "actions": actions, "rewards": rewards, "next_obs": next_obs, "dones": dones}
+        columns = {name: torch.as_tensor(value, dtype=torch.float32) for name, value in columns.items()}
+        columns["discounts"] = torch.as_tensor(discounts, dtype=torch.float32).expand(count)
+        head = min(count, self.capacity - self.position)  # rows that fit before the ring wraps
+        for name, value in columns.items():  # contiguous slices (one copy each), not an index scatter
+            store = getattr(self, name)
+            store[self.position:self.position + head] = value[:head]
+            if head < count:
+                store[:count - head] = value[head:]
         self.position = int((self.position + count) % self.capacity)
         self.size = min(self.size + count, self.capacity)
 
@@ -403,11 +403,6 @@ class NStepWindow:
         return tuple(np.concatenate(column) for column in zip(*parts))
 
 
-def clip_per_network(nets: list[nn.Module], max_norm: float) -> torch.Tensor:
-    """Clip each member network's gradient norm separately (each robot's network is its own model)."""
-    return torch.stack([torch.nn.utils.clip_grad_norm_(net.parameters(), max_norm) for net in nets])
-
-
 # --- the learner ---------------------------------------------------------------------------------
 class MADDPG(nn.Module):
     """Actors, critics, their targets and optimizers, and the MADDPG update."""
@@ -425,10 +420,13 @@ class MADDPG(nn.Module):
         self.target_critics.load_state_dict(self.critics.state_dict())
         for p in list(self.target_actors.parameters()) + list(self.target_critics.parameters()):
             p.requires_grad_(False)
-        # Adam is elementwise, so one optimizer over all robots' networks equals one per robot. The fused
-        # kernel does the whole step in one pass per tensor (update rounds/s: docs/TUNING.md, session 9).
-        self.actor_optimizer = torch.optim.Adam(self.actors.parameters(), lr=config.actor_lr, fused=True)
-        self.critic_optimizer = torch.optim.Adam(self.critics.parameters(), lr=config.critic_lr, fused=True)
+        # Adam is elementwise, so one optimizer over all robots' networks equals one per robot. The weights of
+        # each network live in one flat tensor, so the Adam step, the clipping and the target update are one
+        # kernel each (update rounds/s: docs/TUNING.md, sessions 9 and 12).
+        self.flat = {name: FlatParameters(member_networks(getattr(self, name)))
+                     for name in ("actors", "critics", "target_actors", "target_critics")}
+        self.actor_optimizer = flat_parameters.adam(self.flat["actors"], config.actor_lr)
+        self.critic_optimizer = flat_parameters.adam(self.flat["critics"], config.critic_lr)
         self.updates = 0
 
     def q_values(self, critics: nn.Module, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
@@ -490,25 +488,23 @@ class MADDPG(nn.Module):
         inputs = self.inputs(batch.obs)
         targets = self.bellman_targets(batch, self.inputs(batch.next_obs))
         critic_loss = self.critic_loss(batch, targets, inputs)
-        self.critic_optimizer.zero_grad(set_to_none=True)
-        critic_loss.backward()
-        critic_norm = clip_per_network(member_networks(self.critics), c.grad_clip)
-        self.critic_optimizer.step()
-
-        self.critics.requires_grad_(False)  # the actor step must not spend time on critic gradients
+        critic_norm = self._descend(critic_loss, self.flat["critics"], self.critic_optimizer)
         actor_losses = self.actor_losses(batch, inputs)
-        self.actor_optimizer.zero_grad(set_to_none=True)
-        actor_losses.sum().backward()  # robot n's actor receives only loss_n's gradient
-        actor_norm = clip_per_network(member_networks(self.actors), c.grad_clip)
-        self.actor_optimizer.step()
-        self.critics.requires_grad_(True)
-
-        soft_update(self.target_actors, self.actors, c.tau)
-        soft_update(self.target_critics, self.critics, c.tau)
+        actor_norm = self._descend(actor_losses.sum(), self.flat["actors"], self.actor_optimizer)  # robot n's
+        # actor receives only loss_n's gradient; the critics' weights get none (autograd.grad of the actors only)
+        self.flat["target_actors"].lerp_(self.flat["actors"], c.tau)
+        self.flat["target_critics"].lerp_(self.flat["critics"], c.tau)
         self.updates += 1
         return {"loss/critic": critic_loss.item() / targets.shape[1], "q/target_mean": targets.mean().item(),
                 "grad/critic_norm": critic_norm.mean().item(), "loss/actor": actor_losses.mean().item(),
                 "grad/actor_norm": actor_norm.mean().item()}
+
+    def _descend(self, loss: torch.Tensor, flat: FlatParameters, optimizer: torch.optim.Optimizer) -> torch.Tensor:
+        """One clipped Adam step of ``flat``'s networks on ``loss``; returns each member network's gradient norm."""
+        gradient, per_parameter = flat.gradient(loss)
+        norms = flat.clip_(gradient, per_parameter, self.config.grad_clip)
+        flat_parameters.step(optimizer, gradient)
+        return norms
 
     @torch.no_grad()
     def act(self, obs: np.ndarray) -> np.ndarray:
@@ -521,8 +517,8 @@ class MADDPG(nn.Module):
                 "critic_optimizer": self.critic_optimizer.state_dict(), "updates": self.updates}
 
     def load_training_state(self, state: Mapping[str, Any]) -> None:
-        self.actor_optimizer.load_state_dict(state["actor_optimizer"])
-        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
+        self.actor_optimizer.load_state_dict(flat_parameters.flat_adam_state(state["actor_optimizer"]))
+        self.critic_optimizer.load_state_dict(flat_parameters.flat_adam_state(state["critic_optimizer"]))
         self.updates = int(state["updates"])
 
 
