@@ -64,7 +64,7 @@ LEARNED_PINNED = {
     ("marl-assigned", 5, 3, "holonomic"): (449, 0, 30000),
     ("marl-rvo", 3, 2, "holonomic"): (0, 89, 6290),
     ("marl-rvo", 3, 2, "unicycle"): (0, 0, 30000),
-    ("marl-rvo", 3, 3, "holonomic"): (0, 96, 4233),
+    ("marl-rvo", 3, 3, "holonomic"): (0, 97, 4001),
     ("marl-rvo", 3, 3, "unicycle"): (0, 0, 30000),
     ("marl-rvo", 3, 4, "holonomic"): (0, 95, 4575),
     ("marl-rvo", 3, 4, "unicycle"): (0, 0, 30000),

@@ -31,7 +31,7 @@ algo:
   critic_lr: 0.001
   tau: 0.01
   grad_clip: 0.5
-  actor_reg: 0.3
+  actor_reg: 0.05
   reward_signal: nearest
   shaping_weight: 1.0
   dense_weight: 1.0
@@ -52,9 +52,9 @@ parent:
   checkpoint: checkpoints/marl-rvo/N3_K3_holonomic
   method: marl-rvo
   key: N3_K3_holonomic
-  steps: 4500032
-  wall_time_s: 1419.98
-  chain_wall_time_s: 1419.98
+  steps: 5000000
+  wall_time_s: 1203.758
+  chain_wall_time_s: 2623.738
   files:
-    model.pt: 3b2711e6cf7554db6932ddb97d7e6ead08d94a661cd15ca8604d844029658b46
-    training.pt: 4efde4334361af8e2ea546880dfb95f1831e1c2ede68a1086b1517251ac992db
+    model.pt: eaa090b7e98ae9bdc253f92e9f15e9cd13c8e10c882746938149d9ec43fb74cb
+    training.pt: 0043ab2c9dfd940de74eb7786441f95e8128ae3cac968be4dd3268964eb5ecba

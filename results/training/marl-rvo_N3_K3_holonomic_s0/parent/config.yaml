@@ -2,7 +2,7 @@ method: marl-rvo
 algorithm: maddpg
 train_safety: sigmoid
 eval_safety: min
-timesteps: 5245952
+timesteps: 20000000
 eval_every: 250000
 eval_episodes: 200
 eval_seed: 20000
@@ -36,7 +36,6 @@ algo:
   shaping_weight: 1.0
   dense_weight: 1.0
   shaping_precision: 1.0
-  heading_range: 0.0
   noise_start: 0.3
   noise_end: 0.15
   exploration_fraction: 0.1
@@ -49,3 +48,13 @@ algo:
   seed: 0
   critic: team
   n_step: 3
+parent:
+  checkpoint: checkpoints/marl-rvo/N3_K3_holonomic
+  method: marl-rvo
+  key: N3_K3_holonomic
+  steps: 4500032
+  wall_time_s: 1419.98
+  chain_wall_time_s: 1419.98
+  files:
+    model.pt: 3b2711e6cf7554db6932ddb97d7e6ead08d94a661cd15ca8604d844029658b46
+    training.pt: 4efde4334361af8e2ea546880dfb95f1831e1c2ede68a1086b1517251ac992db
