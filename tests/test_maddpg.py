@@ -4,6 +4,7 @@ sigmoid-projected transition, the evaluation loop, the learned-policy registry, 
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import itertools
 
@@ -18,7 +19,7 @@ from toolkit.evaluation import evaluate
 from toolkit.learned import CallablePolicy
 from evaluate.bench_maddpg import measure_update_speed
 from toolkit import rewards
-from toolkit.maddpg import MADDPG, Batch, MADDPGConfig, MADDPGTrainer, ReplayBuffer
+from toolkit.maddpg import MADDPG, Batch, MADDPGConfig, MADDPGTrainer, ReplayBuffer, member_networks
 from toolkit.policy import make_policy
 
 torch.set_num_threads(1)
@@ -128,8 +129,6 @@ def reference_update(agent: MADDPG, nets: dict[str, torch.nn.Module], optimizers
                      batch: Batch) -> None:
     """The MADDPG round over separate tensors (``backward``, ``clip_grad_norm_`` per member network, fused Adam
     per tensor, ``_foreach_lerp_`` targets) on copies ``nets`` of ``agent``'s networks."""
-    from toolkit.maddpg import member_networks
-
     c = agent.config
     shadow = MADDPG(agent.robots, agent.obs_dim, agent.action_dim, c)
     for name, net in nets.items():
@@ -138,7 +137,7 @@ def reference_update(agent: MADDPG, nets: dict[str, torch.nn.Module], optimizers
     for part, loss_of in (("critics", lambda: shadow.critic_loss(batch, targets)),
                           ("actors", lambda: shadow.actor_losses(batch).sum())):
         optimizers[part].zero_grad(set_to_none=True)
-        others = [q for q in nets["critics"].parameters()] if part == "actors" else []
+        others = list(nets["critics"].parameters()) if part == "actors" else []
         for q in others:
             q.requires_grad_(False)
         loss_of().backward()
@@ -156,8 +155,6 @@ def reference_update(agent: MADDPG, nets: dict[str, torch.nn.Module], optimizers
 def test_flat_parameter_update_is_the_per_tensor_update(changes: dict) -> None:
     """One flat tensor per network (toolkit/flat_parameters.py) does what clip_grad_norm_ per member network, Adam
     per tensor and the per-tensor soft update do: the parameters agree after 40 rounds, with clipping active."""
-    import copy
-
     changes = dict(changes)
     agent = small_agent(changes.pop("share"), grad_clip=0.05, **changes)
     nets = {name: copy.deepcopy(getattr(agent, name)) for name in ("actors", "critics", "target_actors", "target_critics")}

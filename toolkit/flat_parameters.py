@@ -28,14 +28,13 @@ class FlatParameters:
 
     def __init__(self, members: Sequence[nn.Module]) -> None:
         self.params = [p for member in members for p in member.parameters()]
-        self.sizes = [sum(p.numel() for p in member.parameters()) for member in members]  # weights per member
         self.counts = [len(list(member.parameters())) for member in members]  # tensors per member
+        self._sizes = torch.tensor([sum(p.numel() for p in member.parameters()) for member in members])  # weights
         self.data = torch.cat([p.detach().reshape(-1) for p in self.params])
         offset = 0
         for p in self.params:
             p.data = self.data[offset:offset + p.numel()].view_as(p)
             offset += p.numel()
-        self._repeats = torch.tensor(self.sizes)
 
     def gradient(self, loss: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
         """``(flat (P,), per-parameter views)`` of ``d loss / d params``; a parameter the loss does not reach
@@ -48,12 +47,9 @@ class FlatParameters:
         """Scale each member's segment of ``flat`` so that its L2 norm is at most ``max_norm`` (the arithmetic of
         ``torch.nn.utils.clip_grad_norm_`` per member); returns the members' norms before clipping ``(M,)``."""
         per_parameter = torch.stack(torch._foreach_norm(grads))
-        if len(self.sizes) == 1:
-            norms = torch.linalg.vector_norm(per_parameter)[None]
-        else:
-            norms = torch.stack([torch.linalg.vector_norm(part) for part in per_parameter.split(self.counts)])
+        norms = torch.stack([torch.linalg.vector_norm(part) for part in per_parameter.split(self.counts)])
         scale = torch.clamp(max_norm / (norms + 1e-6), max=1.0)
-        flat.mul_(scale if len(self.sizes) == 1 else scale.repeat_interleave(self._repeats))
+        flat.mul_(scale.repeat_interleave(self._sizes))
         return norms
 
     def lerp_(self, source: "FlatParameters", weight: float) -> None:
