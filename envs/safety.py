@@ -90,7 +90,8 @@ class SafetyLayer:
             return SafetyResult(commanded, no, no, self.contacts(positions, commanded, obstacle_centres, obstacle_radii,
                                                                  previous))
         # VOs built per robot inside the kernel and projected; the sigmoid output of non-holonomic
-        # robots is moved back onto their feasible line (v . d) d there as well.
+        # robots is moved back onto their feasible line (v . d) d there as well, and replaced by the
+        # segment's min projection where that is unsafe.
         projection = "min" if c.safety == "vo" else c.safety
         result = project_world(positions, current_velocities, commanded, direction, obstacle_centres, obstacle_radii,
                                c.robot_radius, c.collision_margin, c.bound, c.sensing_radius, c.velocity_obstacle,

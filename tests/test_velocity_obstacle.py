@@ -539,6 +539,27 @@ def random_worlds(rng: np.random.Generator, worlds: int, robots: int, obstacles:
     return positions, velocities, centres, radii, commanded, direction
 
 
+def test_sigmoid_projection_of_a_heading_line_is_safe_wherever_some_speed_on_the_line_is():
+    """Line-constrained robots in training: the sigmoid output on the heading line, or the segment's min
+    projection where that is unsafe, so the braking fallback is left exactly the rows the min projection
+    cannot save (before session 13 it stopped 40% of a unicycle team's robot-steps, against 0.4% under min)."""
+    rng = np.random.default_rng(7)
+    positions, velocities, centres, radii, commanded, direction = random_worlds(rng, 400, 4, 3)
+    config = VelocityObstacleConfig(time_horizon=0.6, sigmoid_sharpness=1000.0, tolerance=1e-9)
+    runs = {mode: project_world(positions, velocities, commanded, direction, centres, radii, 0.05, 0.01, 1.0, 0.5,
+                                config, 0.5, mode) for mode in ("sigmoid", "min")}
+    assert np.array_equal(runs["sigmoid"].feasible, runs["min"].feasible)
+    # the case is exercised: the plain sigmoid output, moved onto the line, is unsafe in rows min can save
+    vo = disk_and_wall_obstacles(positions, velocities, centres, radii, 0.05, 0.01, 1.0, 0.5, 0.6)
+    plain = sigmoid_projection(vo, commanded.reshape(-1, 2), 0.5, 1000.0).velocity
+    flat_direction = direction.reshape(-1, 2)
+    on_line = np.einsum("ri,ri->r", plain, flat_direction)[:, None] * flat_direction
+    rescued = ~is_safe(vo, on_line) & runs["min"].feasible.reshape(-1)
+    assert rescued.sum() >= 20
+    along = np.einsum("bni,bni->bn", runs["sigmoid"].velocity, direction)  # still on the heading line
+    np.testing.assert_allclose(runs["sigmoid"].velocity, along[..., None] * direction, atol=1e-12)
+
+
 @pytest.mark.parametrize("robots, obstacles", [(1, 0), (3, 3), (5, 4), (6, 0)])
 def test_project_world_matches_builder_then_projection_bit_for_bit(robots: int, obstacles: int):
     rng = np.random.default_rng(20 + robots + 10 * obstacles)
@@ -557,9 +578,14 @@ def test_project_world_matches_builder_then_projection_bit_for_bit(robots: int, 
             ("min", True): min_projection(vo, flat, flat_speed, direction=flat_direction, tolerance=config.tolerance),
             ("sigmoid", False): sigmoid_projection(vo, flat, flat_speed, 4.0, tolerance=config.tolerance),
         }
+        # with a heading: the sigmoid output on the heading line where safe, else the segment's min projection
         sigmoid = cases["sigmoid", False].velocity
         along = np.einsum("ri,ri->r", sigmoid, flat_direction)[:, None] * flat_direction
-        cases["sigmoid", True] = ProjectionResult(along, cases["sigmoid", False].projected, is_safe(vo, along))
+        on_line = is_safe(vo, along)
+        segment = cases["min", True]
+        cases["sigmoid", True] = ProjectionResult(
+            np.where(on_line[:, None], along, segment.velocity), cases["sigmoid", False].projected | (~on_line & segment.projected),
+            np.where(on_line, True, segment.feasible))
         for (mode, use_direction), expected in cases.items():
             fused = project_world(positions, velocities, commanded, direction if use_direction else None, centres,
                                   radii, rr, margin, bound, sensing, config, speed, mode)
@@ -595,5 +621,5 @@ def test_project_world_rejects_bad_inputs():
                             (dict(max_speed=np.array([0.5, np.inf, 0.5])), "max_speed")):
         with pytest.raises(ValueError, match=message):
             call(**change)
-    # a zero heading only matters to the min projection (the sigmoid output is multiplied by it)
-    assert not call(direction=np.zeros_like(direction), mode="sigmoid").velocity.any()
+    with pytest.raises(ValueError, match="heading"):  # the sigmoid falls back to the segment's min projection
+        call(direction=np.zeros_like(direction), mode="sigmoid")

@@ -215,8 +215,10 @@ def _project_row(cones: np.ndarray, overlap: np.ndarray, m: int, walls: np.ndarr
                  heading_y: float, speed_limit: float, tolerance: float, mode: int, sharpness: float) -> tuple:
     """Project one row (``mode`` ``_MIN`` or ``_SIGMOID``): velocity (2), projected, feasible.
 
-    With a heading, the sigmoid output is moved onto the heading line ``(v . d) d`` (``d`` as given)
-    and ``feasible`` is evaluated there.
+    With a heading, the sigmoid output is moved onto the heading line ``(v . d) d`` (``d`` as given);
+    where that point is unsafe, the result is the min projection onto the segment instead (the nearest
+    safe speed on the heading line), so a line-constrained robot is braked only where no speed on its
+    line is safe, as under ``_MIN``.
     """
     if mode == _MIN:
         if has_heading:
@@ -228,7 +230,11 @@ def _project_row(cones: np.ndarray, overlap: np.ndarray, m: int, walls: np.ndarr
     if has_heading:
         along = x * heading_x + y * heading_y
         x, y = along * heading_x, along * heading_y
-        feasible = not _unsafe(cones, overlap, m, walls, w, x, y, tolerance)
+        if not _unsafe(cones, overlap, m, walls, w, x, y, tolerance):
+            return x, y, projected, True
+        x, y, on_segment, feasible = _segment_row(cones, overlap, m, walls, w, lines, circles, target_x, target_y,
+                                                  heading_x, heading_y, speed_limit, tolerance)
+        return x, y, projected or on_segment, feasible
     return x, y, projected, feasible
 
 

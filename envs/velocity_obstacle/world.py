@@ -160,11 +160,10 @@ def _project_world_rows(positions, velocities, commanded, heading, obstacle_cent
     if has_heading:
         if not _all_finite(heading):
             return 3
-        if mode == _MIN:
-            for b in range(worlds):
-                for n in range(robots):
-                    if heading[b, n, 0] * heading[b, n, 0] + heading[b, n, 1] * heading[b, n, 1] == 0:
-                        return 4
+        for b in range(worlds):  # both modes: the sigmoid falls back to the segment's min projection
+            for n in range(robots):
+                if heading[b, n, 0] * heading[b, n, 0] + heading[b, n, 1] * heading[b, n, 1] == 0:
+                    return 4
     if not (_all_finite(obstacle_centres) and _all_finite(obstacle_radii) and _all_at_least(obstacle_radii, 0.0)):
         return 5
     if not (_all_finite(speed_limit) and _all_at_least(speed_limit, 0.0)):
@@ -258,7 +257,10 @@ def project_world(positions: np.ndarray, velocities: np.ndarray, commanded: np.n
     - ``mode="min"``: ``min_projection(vo, commanded, max_speed, direction, config.tolerance)``;
     - ``mode="sigmoid"``: ``sigmoid_projection(vo, commanded, max_speed, config.sigmoid_sharpness,
       config.tolerance)``; with ``direction`` the output is then moved back onto each heading line,
-      ``v <- (v . d) d`` (``d`` as given), and ``feasible`` reports the safety of that velocity;
+      ``v <- (v . d) d`` (``d`` as given), and where that velocity is unsafe it is replaced by the
+      segment's min projection of the command (``min_projection(..., direction)``; ``projected`` is
+      then also set where that one projected), so a line-constrained robot is not left with an unsafe
+      sigmoid output for the braking fallback to stop (docs/TUNING.md, session 13);
 
     but each robot's VOs are built inside the kernel, so nothing per robot is materialised.
     ``direction`` ``(B, N, 2)`` or None; ``max_speed`` m/s scalar or broadcastable to ``(B, N)``.
