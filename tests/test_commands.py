@@ -99,3 +99,50 @@ def test_a_holonomic_checkpoint_starts_a_unicycle_run_that_acts_alike_in_trainin
     actions = policy.act(world)
     assert actions.shape == (4, 3, 2)
     np.testing.assert_allclose(actions, trainer.act(world.observations()), atol=1e-6)
+
+
+def _drive_around_an_obstacle(interface_safety: str) -> float:
+    """A unicycle commanded straight at a goal with an obstacle in between; its final distance (m)."""
+    world = World(WorldConfig(dynamics="unicycle", robots=1, obstacles=1, safety="min", force_noise_std=0.0), seed=1)
+    world.reset()
+    target = np.array([0.6, 0.15])
+    world.positions[:] = [[[-0.6, 0.0]]]
+    world.headings[:] = 0.0
+    world.obstacle_centres[:] = [[[0.0, 0.0]]]
+    world.obstacle_radii[:] = 0.12
+    for _ in range(200):
+        obs = world.observations()
+        command = np.zeros((1, 1, 3))
+        command[0, 0, :2] = np.clip(10.0 * (target - world.positions[0, 0]), -1.0, 1.0)
+        result = world.step(to_actions(world.dynamics, obs, command, "velocity", safety=interface_safety))
+        assert not result.collisions.any()
+    return float(np.linalg.norm(world.positions[0, 0] - target))
+
+
+def test_a_projected_command_steers_a_unicycle_around_an_obstacle() -> None:
+    """Projected before steering, the command slides along the obstacle as a holonomic robot's would; steered
+    straight at the goal, the unicycle stops in front of it (the world's segment projection can only slow it)."""
+    assert _drive_around_an_obstacle("min") < 0.02
+    assert _drive_around_an_obstacle("sigmoid") < 0.02
+    assert _drive_around_an_obstacle("none") > 0.3
+
+
+def test_projected_commands_lie_outside_the_observed_velocity_obstacles() -> None:
+    from envs.velocity_obstacle import is_safe, observed_velocity_obstacles
+    from toolkit.commands import projected_commands
+
+    config = WorldConfig(dynamics="unicycle", robots=4, obstacles=3)
+    world = World(config, num_envs=64, seed=4)
+    world.reset()
+    rng = np.random.default_rng(5)
+    for _ in range(15):  # random motion brings robots near each other, obstacles and walls
+        world.step(rng.uniform(-1.0, 1.0, (64, 4, 2)))
+    obs = world.observations()
+    commands = rng.uniform(-1.0, 1.0, (64, 4, 2))
+    projected = projected_commands(world.dynamics, obs, commands, "min")
+    vo = observed_velocity_obstacles(obs, 4, 3, config.robot_radius, config.collision_margin, config.bound,
+                                     config.sensing_radius, config.velocity_obstacle.time_horizon)
+    gain = config.max_force / config.mass * config.dt
+    velocity = (projected * gain).reshape(-1, 2)
+    moved = np.linalg.norm(projected - commands, axis=-1).reshape(-1) > 1e-9
+    assert moved.sum() >= 10 and is_safe(vo, velocity).all()
