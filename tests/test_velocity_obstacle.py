@@ -21,7 +21,6 @@ from envs.velocity_obstacle import (
     inside,
     is_safe,
     min_projection,
-    observed_velocity_obstacles,
     penetration,
     project_world,
     sigmoid_projection,
@@ -559,32 +558,6 @@ def test_sigmoid_projection_of_a_heading_line_is_safe_wherever_some_speed_on_the
     assert rescued.sum() >= 20
     along = np.einsum("bni,bni->bn", runs["sigmoid"].velocity, direction)  # still on the heading line
     np.testing.assert_allclose(runs["sigmoid"].velocity, along[..., None] * direction, atol=1e-12)
-
-
-@pytest.mark.parametrize("robots, obstacles", [(1, 2), (3, 3), (5, 4)])
-def test_a_robots_observation_holds_its_velocity_obstacles(robots: int, obstacles: int):
-    """The VOs built from each robot's observation project every velocity as the world's own do (up to the
-    observation's float32 rounding): a policy can project its command with nothing but what it senses."""
-    from envs.config import WorldConfig
-    from envs.world import World
-
-    config = WorldConfig(robots=robots, obstacles=obstacles)
-    world = World(config, num_envs=60, seed=robots)
-    world.reset()
-    rng = np.random.default_rng(obstacles)
-    for _ in range(20):
-        world.step(rng.uniform(-1.0, 1.0, (60, robots, 3)))
-    scalars = (config.robot_radius, config.collision_margin, config.bound, config.sensing_radius,
-               config.velocity_obstacle.time_horizon)
-    observed = observed_velocity_obstacles(world.observations(), robots, obstacles, *scalars)
-    built = disk_and_wall_obstacles(world.positions, world.velocities, world.obstacle_centres, world.obstacle_radii,
-                                    *scalars)
-    assert observed.valid.sum() == built.valid.sum() > 10 and np.array_equal(observed.wall_valid, built.wall_valid)
-    velocity = rng.uniform(-0.5, 0.5, (observed.num_rows, 2))
-    np.testing.assert_allclose(min_projection(observed, velocity, config.max_speed).velocity,
-                               min_projection(built, velocity, config.max_speed).velocity, atol=1e-5)
-    with pytest.raises(ValueError, match="observations: expected shape"):
-        observed_velocity_obstacles(world.observations(), robots, obstacles + 1, *scalars)
 
 
 @pytest.mark.parametrize("robots, obstacles", [(1, 0), (3, 3), (5, 4), (6, 0)])

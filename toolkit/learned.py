@@ -143,8 +143,7 @@ class MADDPGPolicy(LearnedPolicy):
         def act(obs: np.ndarray) -> np.ndarray:
             with torch.no_grad():
                 out = actors(torch.as_tensor(obs, dtype=torch.float32))[0].numpy().astype(np.float64)
-            return np.asarray(to_actions(dynamics, obs, out, config.commands, config.frame, self.safety),
-                              dtype=np.float64)
+            return np.asarray(to_actions(dynamics, obs, out, config.commands, config.frame), dtype=np.float64)
 
         return act
 

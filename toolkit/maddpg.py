@@ -602,7 +602,7 @@ class MADDPGTrainer:
         ``(B, N)`` with per-robot rewards; see ``toolkit/rewards.py``)."""
         before = self.signal.before(self.world)
         result = self.world.step(to_actions(self.world.dynamics, self.obs, actions, self.config.commands,
-                                            self.config.frame, self.world_config.safety))
+                                            self.config.frame))
         rewards = self.signal.rewards(self.world, result.rewards, result.terminated, before)
         if self.window is None:
             self.buffer.add(self.obs, actions, rewards, result.observations, result.terminated)
@@ -647,11 +647,9 @@ class MADDPGTrainer:
                 hook(self)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """Deterministic team action ``(B, N, action_dim)`` (no exploration noise), for evaluation: velocity
-        commands are projected before steering with the min projection wherever training projects."""
-        safety = "none" if self.world_config.safety == "none" else "min"
+        """Deterministic team action ``(B, N, action_dim)`` (no exploration noise), for evaluation."""
         return np.asarray(to_actions(self.world.dynamics, obs, self.agent.act(obs).astype(np.float64),
-                                     self.config.commands, self.config.frame, safety), dtype=np.float64)
+                                     self.config.commands, self.config.frame), dtype=np.float64)
 
     # checkpoint support
     def model_state(self) -> dict[str, torch.Tensor]:

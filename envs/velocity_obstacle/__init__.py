@@ -13,7 +13,6 @@ Modules (each imports only those above it):
   and the row-loop kernels over a ``VelocityObstacles`` batch;
 - ``world``: the slot rules of the world (robots, obstacles, walls), ``disk_and_wall_obstacles`` and
   the fused ``project_world``;
-- ``observed``: the same VOs of each robot built from its own observation (``observed_velocity_obstacles``);
 - this module: the public API, validating inputs and calling the kernels.
 
 Implementation
@@ -39,12 +38,11 @@ import numpy as np
 from envs.velocity_obstacle.batch import ProjectionResult, VelocityObstacleConfig, VelocityObstacles
 from envs.velocity_obstacle.projection import (_MIN, _SIGMOID, _escape_rows, _penetration_rows,
                                                _project_rows)
-from envs.velocity_obstacle.observed import observed_velocity_obstacles
 from envs.velocity_obstacle.world import disk_and_wall_obstacles, project_world
 
 __all__ = ["ProjectionResult", "VelocityObstacleConfig", "VelocityObstacles", "boundary_escape",
-           "disk_and_wall_obstacles", "inside", "is_safe", "min_projection", "observed_velocity_obstacles",
-           "penetration", "project_world", "sigmoid_projection"]
+           "disk_and_wall_obstacles", "inside", "is_safe", "min_projection", "penetration", "project_world",
+           "sigmoid_projection"]
 
 # --------------------------------------------------------------------------------------------------
 # Validation helpers.
