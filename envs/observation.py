@@ -26,13 +26,6 @@ ROBOT_FEATURES = 5
 OBSTACLE_FEATURES = 4
 
 
-def own_motion(observations: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Each robot's heading ``(B, N)`` rad, velocity ``(B, N, 2)`` m/s and angular velocity ``(B, N)`` rad/s,
-    read back from its own observation ``(B, N, obs_dim)`` (float64)."""
-    own = np.asarray(observations, dtype=np.float64)[..., :OWN_FEATURES]
-    return np.arctan2(own[..., 3], own[..., 2]), own[..., 4:6], own[..., 6]
-
-
 def observation_size(robots: int, obstacles: int) -> int:
     """``obs_dim`` for ``robots`` robots (and as many goals) and ``obstacles`` obstacles."""
     return OWN_FEATURES + GOAL_FEATURES * robots + ROBOT_FEATURES * (robots - 1) + OBSTACLE_FEATURES * obstacles

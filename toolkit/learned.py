@@ -124,17 +124,12 @@ class MADDPGPolicy(LearnedPolicy):
         return (checkpoint.meta.get("algo") or {}).get("network") == "set"
 
     def _build(self, checkpoint: Checkpoint) -> Callable[[np.ndarray], np.ndarray]:
-        from envs.config import WorldConfig
-        from envs.dynamics import make_dynamics
-        from toolkit.commands import command_dim, to_actions
         from toolkit.maddpg import MADDPGConfig, build_actor
 
         meta = checkpoint.meta
         try:
             config = MADDPGConfig.from_dict(meta["algo"])
-            outputs = command_dim(config.commands, meta["action_dim"])
-            actors = build_actor(meta["world"]["robots"], meta["obs_dim"], outputs, config)
-            dynamics = make_dynamics(WorldConfig.from_dict(meta["world"])) if config.commands != "native" else None
+            actors = build_actor(meta["world"]["robots"], meta["obs_dim"], meta["action_dim"], config)
         except (KeyError, TypeError, ValueError) as error:
             raise CheckpointError(f"checkpoint {checkpoint.path}: meta.json is incomplete ({error})") from None
         load_state_dict_checked(actors, prefixed(checkpoint.model, "actors"), checkpoint.path)
@@ -142,8 +137,7 @@ class MADDPGPolicy(LearnedPolicy):
 
         def act(obs: np.ndarray) -> np.ndarray:
             with torch.no_grad():
-                out = actors(torch.as_tensor(obs, dtype=torch.float32))[0].numpy().astype(np.float64)
-            return np.asarray(to_actions(dynamics, obs, out, config.commands, config.frame), dtype=np.float64)
+                return actors(torch.as_tensor(obs, dtype=torch.float32))[0].numpy().astype(np.float64)
 
         return act
 

@@ -32,11 +32,6 @@ unicycle's actions are body-frame (forward force, torque), and in the world fram
 rotation itself (docs/TUNING.md, session 7). The rotation is a parameter-free pre-hook of each network, so a
 checkpoint runs in its frame wherever it is loaded.
 
-Outputs (``commands``, ``toolkit/commands.py``): the model's own actions (``"native"``, the paper's force and
-torque) or one velocity command ``(ux, uy, w)`` for every model (``"velocity"``), which the trainer and the
-checkpoint policy turn into the model's actions from each robot's own observation; the buffer, the critic
-and the exploration noise then live in command space.
-
 Training signal: the world's team reward (the paper's ``r_D``, ``r_r``, ``r_C``, plus the sparse success
 bonus and collision penalty when enabled) and the terms of ``toolkit/rewards.py`` (``reward_signal``:
 ``"nearest"`` is assignment-free and the same for every robot, the paper's principle; ``"assignment"`` is
@@ -80,7 +75,6 @@ import torch.nn as nn
 from envs.config import WorldConfig
 from envs.world import World
 from toolkit import flat_parameters
-from toolkit.commands import COMMANDS, command_dim, to_actions
 from toolkit.dataclass_io import DictConfig
 from toolkit.flat_parameters import FlatParameters
 from toolkit.networks import FRAMES, Entities, SetActor, SetCritic, mlp, read_in_frame, to_body_frame
@@ -110,7 +104,6 @@ class MADDPGConfig(DictConfig):
     batch_size: int = 1024  # *paper*
     network: str = "mlp"  # "mlp" (*paper*: 2-layer MLPs) or "set" (size-agnostic, toolkit/networks.py)
     frame: str = "world"  # networks read offsets/velocities in the "world" frame or the robot's "body" frame
-    commands: str = "native"  # actor outputs the model's "native" actions (*paper*) or "velocity" commands
     hidden: int = 128  # units per hidden layer (*paper*: 2-layer MLP, size not given; *ref* 64)
     heads: int = 4  # attention heads of the "set" actor
     actor_lr: float = 1e-3  # Adam (*paper*); *ref* 1e-2
@@ -170,8 +163,6 @@ class MADDPGConfig(DictConfig):
                 raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
         if self.frame not in FRAMES:
             raise ValueError(f"frame: unknown {self.frame!r}; valid: {list(FRAMES)}")
-        if self.commands not in COMMANDS:
-            raise ValueError(f"commands: unknown {self.commands!r}; valid: {list(COMMANDS)}")
         if self.network not in NETWORKS:
             raise ValueError(f"network: unknown {self.network!r}; valid: {list(NETWORKS)}")
         if self.reward_signal not in SIGNALS:
@@ -544,10 +535,9 @@ class MADDPGTrainer:
         self.config, self.world_config = config, world_config
         self.rng, self.sampler = seed_everything(config.seed, config.torch_threads)
         self.world = World(world_config, num_envs=config.num_envs, seed=config.seed)
-        self.command_dim = command_dim(config.commands, self.world.action_dim)  # the actor's output per robot
-        self.agent = MADDPG(world_config.robots, self.world.obs_dim, self.command_dim, config)
+        self.agent = MADDPG(world_config.robots, self.world.obs_dim, self.world.action_dim, config)
         self.signal = config.training_signal
-        self.buffer = ReplayBuffer(config.buffer_size, world_config.robots, self.world.obs_dim, self.command_dim,
+        self.buffer = ReplayBuffer(config.buffer_size, world_config.robots, self.world.obs_dim, self.world.action_dim,
                                    per_robot_rewards=config.per_robot_rewards)
         self.window = NStepWindow(config.n_step, config.gamma, config.num_envs) if config.n_step > 1 else None
         self.steps = 0  # environment transitions collected
@@ -566,7 +556,6 @@ class MADDPGTrainer:
 
     @property
     def action_dim(self) -> int:
-        """The world's action width per robot (``command_dim`` is the actor's)."""
         return self.world.action_dim
 
     @property
@@ -589,20 +578,17 @@ class MADDPGTrainer:
         return c.noise_start + (c.noise_end - c.noise_start) * fraction
 
     def explore(self, obs: np.ndarray) -> np.ndarray:
-        """Behaviour outputs ``(B, N, command_dim)``: uniform during warm-up, then policy + Gaussian noise, in
-        [-1, 1] (the actor's outputs: the world's actions, or velocity commands, ``toolkit/commands.py``)."""
+        """Behaviour actions ``(B, N, A)``: uniform during warm-up, then policy + Gaussian noise, in [-1, 1]."""
         if self.steps < self.warmup_until:
-            return self.rng.uniform(-1.0, 1.0, obs.shape[:2] + (self.command_dim,))
+            return self.rng.uniform(-1.0, 1.0, obs.shape[:2] + (self.world.action_dim,))
         actions = self.agent.act(obs)
         return np.clip(actions + self.noise_std() * self.rng.standard_normal(actions.shape), -1.0, 1.0)
 
     def _step_and_store(self, actions: np.ndarray) -> Any:
-        """Step the world with the actor outputs ``actions`` (turned into the model's actions where they are
-        velocity commands) and store the transitions with the training signal's reward (``(B,)`` team, or
-        ``(B, N)`` with per-robot rewards; see ``toolkit/rewards.py``)."""
+        """Step the world with the raw actions and store the transitions with the training signal's reward
+        (``(B,)`` team, or ``(B, N)`` with per-robot rewards; see ``toolkit/rewards.py``)."""
         before = self.signal.before(self.world)
-        result = self.world.step(to_actions(self.world.dynamics, self.obs, actions, self.config.commands,
-                                            self.config.frame))
+        result = self.world.step(actions)
         rewards = self.signal.rewards(self.world, result.rewards, result.terminated, before)
         if self.window is None:
             self.buffer.add(self.obs, actions, rewards, result.observations, result.terminated)
@@ -647,9 +633,8 @@ class MADDPGTrainer:
                 hook(self)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """Deterministic team action ``(B, N, action_dim)`` (no exploration noise), for evaluation."""
-        return np.asarray(to_actions(self.world.dynamics, obs, self.agent.act(obs).astype(np.float64),
-                                     self.config.commands, self.config.frame), dtype=np.float64)
+        """Deterministic team action ``(B, N, A)`` (no exploration noise), for evaluation."""
+        return self.agent.act(obs).astype(np.float64)
 
     # checkpoint support
     def model_state(self) -> dict[str, torch.Tensor]:
@@ -703,7 +688,7 @@ class MADDPGTrainer:
         child = (self.world_config.robots, self.world_config.obstacles)
         if self.config.network == "mlp" and parent != child:
             try:
-                model = widen_mlp_state(model, parent_meta, child, self.config.to_dict(), self.command_dim)
+                model = widen_mlp_state(model, parent_meta, child, self.config.to_dict(), self.action_dim)
             except ValueError as error:
                 raise CheckpointError(f"warm start: {error}") from None
         self.load(model, None)

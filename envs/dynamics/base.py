@@ -37,10 +37,6 @@ ARRIVE_DISTANCE = 0.01
 """m: a robot whose desired motion in one step (or whose distance to its goal) is shorter than this has
 arrived; line-constrained models then turn to the desired heading instead of the direction of motion."""
 
-VELOCITY_COMMAND_DIM = 3
-"""Width of a velocity command ``(ux, uy, w)`` in [-1, 1] (``Dynamics.velocity_actions``): the same for
-every model, so one learner's actor drives any of them."""
-
 
 @dataclass(frozen=True)
 class Command:
@@ -99,33 +95,6 @@ class Dynamics:
         line-constrained model's direction (ignored by models without one).
         """
         raise NotImplementedError
-
-    def velocity_actions(self, heading: np.ndarray, angular_velocity: np.ndarray, velocity: np.ndarray,
-                         commands: np.ndarray) -> np.ndarray:
-        """Actions ``(B, N, action_dim)`` for velocity commands ``(B, N, 3)`` in [-1, 1] (an action interface
-        that is the same for every model).
-
-        ``(ux, uy)`` is the desired world-frame velocity in units of the holonomic force law's full step
-        (``max_force / mass * dt`` m/s, clipped to ``max_speed``); ``w`` is a torque action. Models that move
-        in any direction take ``w`` as their torque and realise the velocity through :meth:`inverse` (for
-        the holonomic robot the actions are the commands themselves). Line-constrained models steer toward
-        the desired velocity's direction with the shared heading law and move along the heading it leaves
-        (:meth:`inverse`), except where the desired motion of the step is below ``ARRIVE_DISTANCE``: there
-        ``w`` is the torque (turning in place to a goal's heading).
-        """
-        config = self.config
-        commands = np.asarray(commands, dtype=np.float64)
-        desired = clip_speed(commands[..., :2] * (config.max_force / config.mass * config.dt), config.max_speed)
-        command_torque = np.clip(commands[..., 2], -1.0, 1.0)
-        if self.omnidirectional:
-            turn = Turn(command_torque, None)
-        else:
-            arrived = np.sqrt(desired[..., 0] ** 2 + desired[..., 1] ** 2) * config.dt < ARRIVE_DISTANCE
-            steer = self.turn(heading, angular_velocity, desired, heading, arrived=arrived)
-            torque = np.where(arrived, command_torque, steer.torque)
-            new_heading = self.predict_heading(heading, angular_velocity, torque)
-            turn = Turn(torque, np.stack([np.cos(new_heading), np.sin(new_heading)], axis=-1))
-        return self.inverse(heading, angular_velocity, velocity, desired, heading, turn=turn)
 
     def turn(self, heading: np.ndarray, angular_velocity: np.ndarray, desired_velocity: np.ndarray,
              desired_heading: np.ndarray, arrived: np.ndarray | None = None) -> Turn:
