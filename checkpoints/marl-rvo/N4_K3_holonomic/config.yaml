@@ -2,7 +2,7 @@ method: marl-rvo
 algorithm: maddpg
 train_safety: sigmoid
 eval_safety: min
-timesteps: 20000000
+timesteps: 40000000
 eval_every: 250000
 eval_episodes: 200
 eval_seed: 20000
@@ -45,16 +45,16 @@ algo:
   num_envs: 64
   save_replay: false
   torch_threads: 1
-  seed: 1
+  seed: 0
   critic: team
   n_step: 3
 parent:
-  checkpoint: checkpoints/marl-rvo/N3_K3_holonomic
+  checkpoint: runs/s13chainN4_st0_N3K3/best
   method: marl-rvo
   key: N3_K3_holonomic
-  steps: 4500032
-  wall_time_s: 1419.98
-  chain_wall_time_s: 1419.98
+  steps: 4250048
+  wall_time_s: 418.388
+  chain_wall_time_s: 418.388
   files:
-    model.pt: 3b2711e6cf7554db6932ddb97d7e6ead08d94a661cd15ca8604d844029658b46
-    training.pt: 4efde4334361af8e2ea546880dfb95f1831e1c2ede68a1086b1517251ac992db
+    model.pt: d3e3484752f542317cacae8f40bc98f6805c4cdd48042a71777ac8bf5056f4e5
+    training.pt: 58c77ed39b5be31398cd69602866dd9d8208c9dde81c45129a83fa5737b64299
