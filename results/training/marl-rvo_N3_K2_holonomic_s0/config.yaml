@@ -23,6 +23,7 @@ algo:
   buffer_size: 1000000
   batch_size: 256
   network: mlp
+  frame: world
   hidden: 64
   share_parameters: true
   heads: 4
@@ -46,3 +47,4 @@ algo:
   torch_threads: 1
   seed: 0
   critic: team
+  n_step: 3
