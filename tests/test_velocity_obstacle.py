@@ -539,6 +539,11 @@ def random_worlds(rng: np.random.Generator, worlds: int, robots: int, obstacles:
     return positions, velocities, centres, radii, commanded, direction
 
 
+def onto_lines(velocity: np.ndarray, direction: np.ndarray) -> np.ndarray:
+    """Velocities ``(R, 2)`` moved onto the lines of unit directions ``(R, 2)``: ``(v . d) d``."""
+    return np.einsum("ri,ri->r", velocity, direction)[:, None] * direction
+
+
 def test_sigmoid_projection_of_a_heading_line_is_safe_wherever_some_speed_on_the_line_is():
     """Line-constrained robots in training: the sigmoid output on the heading line, or the segment's min
     projection where that is unsafe, so the braking fallback is left exactly the rows the min projection
@@ -553,11 +558,10 @@ def test_sigmoid_projection_of_a_heading_line_is_safe_wherever_some_speed_on_the
     vo = disk_and_wall_obstacles(positions, velocities, centres, radii, 0.05, 0.01, 1.0, 0.5, 0.6)
     plain = sigmoid_projection(vo, commanded.reshape(-1, 2), 0.5, 1000.0).velocity
     flat_direction = direction.reshape(-1, 2)
-    on_line = np.einsum("ri,ri->r", plain, flat_direction)[:, None] * flat_direction
-    rescued = ~is_safe(vo, on_line) & runs["min"].feasible.reshape(-1)
+    rescued = ~is_safe(vo, onto_lines(plain, flat_direction)) & runs["min"].feasible.reshape(-1)
     assert rescued.sum() >= 20
-    along = np.einsum("bni,bni->bn", runs["sigmoid"].velocity, direction)  # still on the heading line
-    np.testing.assert_allclose(runs["sigmoid"].velocity, along[..., None] * direction, atol=1e-12)
+    fused = runs["sigmoid"].velocity.reshape(-1, 2)  # still on the heading line
+    np.testing.assert_allclose(fused, onto_lines(fused, flat_direction), atol=1e-12)
 
 
 @pytest.mark.parametrize("robots, obstacles", [(1, 0), (3, 3), (5, 4), (6, 0)])
@@ -579,13 +583,12 @@ def test_project_world_matches_builder_then_projection_bit_for_bit(robots: int, 
             ("sigmoid", False): sigmoid_projection(vo, flat, flat_speed, 4.0, tolerance=config.tolerance),
         }
         # with a heading: the sigmoid output on the heading line where safe, else the segment's min projection
-        sigmoid = cases["sigmoid", False].velocity
-        along = np.einsum("ri,ri->r", sigmoid, flat_direction)[:, None] * flat_direction
+        along = onto_lines(cases["sigmoid", False].velocity, flat_direction)
         on_line = is_safe(vo, along)
         segment = cases["min", True]
-        cases["sigmoid", True] = ProjectionResult(
-            np.where(on_line[:, None], along, segment.velocity), cases["sigmoid", False].projected | (~on_line & segment.projected),
-            np.where(on_line, True, segment.feasible))
+        cases["sigmoid", True] = ProjectionResult(np.where(on_line[:, None], along, segment.velocity),
+                                                  cases["sigmoid", False].projected | (~on_line & segment.projected),
+                                                  on_line | segment.feasible)
         for (mode, use_direction), expected in cases.items():
             fused = project_world(positions, velocities, commanded, direction if use_direction else None, centres,
                                   radii, rr, margin, bound, sensing, config, speed, mode)
