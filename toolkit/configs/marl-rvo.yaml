@@ -6,7 +6,7 @@ method: marl-rvo            # its row of the table of methods (toolkit/methods.p
 algorithm: maddpg           # the learner (toolkit/algorithms.py)
 train_safety: sigmoid       # world safety in training: the smooth shifted-sigmoid projection
 eval_safety: min            # world safety in evaluation: the min projection (+ braking fallback)
-timesteps: 20000000         # environment transitions (B per batched world step); runs are cut by --time-limit
+timesteps: 100000000        # environment transitions (B per batched world step); a cap above any 60-min run: runs end by --time-limit
 eval_every: 250000          # periodic validation (checkpoint selection), env transitions
 eval_episodes: 200          # episodes per validation
 eval_seed: 20000            # validation stream: episode i uses seed 20000 + i
@@ -42,7 +42,7 @@ algo:                       # MADDPGConfig (toolkit/maddpg.py)
   shaping_precision: 1.0    # + a 1 - exp(-c / epsilon) well per goal: the last centimetres weigh more
   noise_start: 0.3          # Gaussian exploration std at the start (actions in [-1, 1])
   noise_end: 0.15           # exploration floor: robots keep exploring the last centimetres
-  exploration_fraction: 0.1 # share of the run over which the std decays linearly
+  exploration_fraction: 0.02 # share of timesteps over which the std decays linearly (2M transitions)
   learning_starts: 25600    # transitions of uniform random actions before the first update
   train_every: 1            # batched world steps between update rounds
   updates_per_step: 1       # gradient rounds each time
