@@ -336,7 +336,7 @@ def test_redirected_table_and_csv_keep_full_numbers(tmp_path: Path, capsys: pyte
 COMMAND_LINES = ("evaluate.compare", "evaluate.results", "evaluate.bench", "evaluate.figures.time_to_goal",
                  "evaluate.figures.training_curves", "evaluate.figures.training_time", "evaluate.figures.trajectories",
                  "evaluate.figures.velocity_obstacle", "evaluate.watch", "toolkit.train", "toolkit.ship",
-                 "toolkit.sweep")
+                 "toolkit.sweep", "toolkit.curriculum")
 
 
 def command_line(module: str) -> argparse.ArgumentParser:

@@ -390,7 +390,8 @@ def test_every_shipped_checkpoint_verifies_its_meta_hash() -> None:
 
 
 @pytest.mark.parametrize("flag,value", [("--timesteps", "0"), ("--timesteps", "-5"), ("--time-limit", "0"),
-                                        ("--time-limit", "-1.5")])
+                                        ("--time-limit", "-1.5"), ("--stop-at-success", "1.5"),
+                                        ("--stop-at-success", "-0.1")])
 def test_timesteps_and_time_limit_must_be_positive(tmp_path: Path, flag: str, value: str, capsys) -> None:
     with pytest.raises(SystemExit):
         train.main(["marl", "--out", str(tmp_path / "run"), flag, value, "--no-progress"])
@@ -497,3 +498,47 @@ def test_a_second_ctrl_c_during_a_save_waits_for_the_checkpoint(tmp_path: Path, 
     assert after.meta["steps"] == 97
     assert all(torch.equal(after.model[k], model[k]) for k in model)
     assert signal.getsignal(signal.SIGINT) is handler  # handlers restored
+
+
+@pytest.mark.slow
+def test_curriculum_stops_a_stage_at_its_threshold_and_warm_starts_the_next(tmp_path: Path) -> None:
+    """Stage 0 (one robot) ends at its first validation (threshold 0: any success rate meets it) with its
+    held-out test; stage 1 (two robots) starts from stage 0's best/, records it as its parent and counts the
+    chain's wall time from it."""
+    from toolkit import curriculum
+
+    out = tmp_path / "chain"
+    tiny = [item for pair in zip(["--set"] * 6, ["eval_every=160", "eval_episodes=4", "test_episodes=4",
+                                                 "world.episode_length=20", "checkpoint_every=160", "algo.num_envs=8"])
+            for item in pair]
+    assert curriculum.main(["marl-rvo", "--stage", "1:0:0.0", "--stage", "2:0", "--budget", "30", "--timesteps", "320",
+                            "--out", str(out), *tiny, "--set", "hidden=16", "--set", "batch_size=32",
+                            "--set", "learning_starts=64", "--set", "algo.critic=team",
+                            "--stage-set", "1:algo.shaping_precision=3.0",
+                            "--no-progress"]) == 0
+    record = json.loads((out / "curriculum.json").read_text())
+    assert [r["stage"]["robots"] for r in record] == [1, 2]
+    first, second = out / "stage0_N1_K0", out / "stage1_N2_K0"
+    results = json.loads((first / "results.json").read_text())
+    assert results["steps"] == 160 and record[0]["stopped_at_threshold"]  # the first validation, not 320
+    assert [r["split"] for r in evaluations(first)] == ["val", "test", "test"]
+    child = load_checkpoint(second / "latest").meta
+    assert child["steps"] == 320 and child["world"]["robots"] == 2 and child["algo"]["shaping_precision"] == 3.0
+    assert load_checkpoint(first / "latest").meta["algo"]["shaping_precision"] != 3.0  # stage-set: stage 1 only
+    assert Path(child["parent"]["checkpoint"]).resolve() == (first / "best").resolve()
+    assert child["chain_wall_time_s"] > child["wall_time_s"] > 0
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["--stage", "3"], "expected N:K"), (["--stage", "3:3:2"], "STOP must be"),
+    (["--stage", "3:3", "--stage-set", "1:algo.hidden=8"], "stage 1 does not exist"),
+    (["--stage", "3:3", "--stage-set", "algo.hidden=8"], "expected I:KEY=VALUE"),
+    (["--stage", "3:3", "--budget", "0"], "--budget must be")])
+def test_curriculum_rejects_bad_stages(tmp_path: Path, argv: list[str], message: str, capsys) -> None:
+    from toolkit import curriculum
+
+    budget = [] if "--budget" in argv else ["--budget", "10"]
+    with pytest.raises(SystemExit):
+        curriculum.main(["marl-rvo", *argv, *budget, "--out", str(tmp_path / "chain"), "--no-progress"])
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "chain").exists()

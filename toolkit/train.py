@@ -2,7 +2,8 @@
 
     python -m toolkit.train METHOD [--robots N] [--obstacles K] [--dynamics DYNAMICS]
         [--seed S] [--timesteps T] [--out DIR] [--config YAML] [--set key=value ...] [--resume] [--init-from CKPT]
-        [--eval-every STEPS] [--eval-episodes E] [--num-envs B] [--time-limit MINUTES] [--no-progress]
+        [--eval-every STEPS] [--eval-episodes E] [--num-envs B] [--time-limit MINUTES] [--stop-at-success RATE]
+        [--no-progress]
 
 Configuration: ``toolkit/configs/<method>.yaml`` (or ``--config``), then the flags, then ``--set`` (dotted
 keys into the YAML: ``algo.hidden=64``, ``world.reward.heading_weight=0.5``, ``eval_every=50000``; a bare
@@ -28,7 +29,8 @@ checkpoint-backed policy. Adding a learner is its module, its YAML and one line 
 
 Ctrl-C (SIGINT) or SIGTERM: the latest checkpoint is saved and the command exits with status 130.
 SIGUSR1 (``kill -USR1 PID``): the run ends early as if its time limit had passed: the last validation, the
-``latest/`` checkpoint, the held-out test and ``results.json``, then status 0.
+``latest/`` checkpoint, the held-out test and ``results.json``, then status 0. ``--stop-at-success RATE`` ends
+it the same way at the first validation with a success rate of at least ``RATE``.
 ``--resume`` continues from ``DIR/latest`` with the saved configuration (``--set``, ``--timesteps`` and the
 evaluation flags may change it): networks, optimizer states, the step counter and the generators are
 restored. The replay buffer is restored only if it was saved (``algo.save_replay: true``); otherwise it
@@ -252,6 +254,10 @@ def build_parser() -> argparse.ArgumentParser:
         "own, which cannot change."))
     parser.add_argument("--time-limit", type=float, help=(
         "Stop training after this many minutes, then save and test. Default: no limit (train for --timesteps)."))
+    parser.add_argument("--stop-at-success", type=float, metavar="RATE", help=(
+        "End the run early, as at its time limit (latest/, the held-out test, results.json), at the first "
+        "validation whose success rate is at least RATE (in [0, 1]); a curriculum stage stops there "
+        "(toolkit/curriculum.py). Default: no such stop."))
     parser.add_argument("--no-progress", action="store_true", help="Hide the progress bar. Default: shown.")
     return parser
 
@@ -263,6 +269,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         parser.error(f"--timesteps must be a positive number of environment transitions, got {args.timesteps}")
     if args.time_limit is not None and not args.time_limit > 0:
         parser.error(f"--time-limit must be a positive number of minutes, got {args.time_limit}")
+    if args.stop_at_success is not None and not 0.0 <= args.stop_at_success <= 1.0:
+        parser.error(f"--stop-at-success must be a success rate in [0, 1], got {args.stop_at_success}")
     return args
 
 
@@ -466,8 +474,9 @@ class Run:
         """End the training loop at the next batched step, then finish normally (the SIGUSR1 handler)."""
         self.finish_requested = True
 
-    def train(self, time_limit_s: float | None) -> bool:
-        """Train to ``timesteps``; returns False if stopped by the time limit or by ``request_finish``."""
+    def train(self, time_limit_s: float | None, stop_at_success: float | None = None) -> bool:
+        """Train to ``timesteps``; returns False if stopped by the time limit, by ``request_finish`` or by the
+        first validation with a success rate of at least ``stop_at_success``."""
         from tqdm import tqdm
 
         c = self.config
@@ -490,6 +499,9 @@ class Run:
                 self.validate()
                 bar.set_postfix(val_success=f"{self.last_eval['success_rate']:.2f}")
                 due["eval"] = _next_multiple(steps, c["eval_every"])
+                if stop_at_success is not None and self.last_eval["success_rate"] >= stop_at_success:
+                    raise TimeLimit(f"validation success {self.last_eval['success_rate']:.3f} >= "
+                                    f"--stop-at-success {stop_at_success}")
 
         def hook(trainer: Any) -> None:
             steps = trainer.steps
@@ -577,7 +589,7 @@ def main(argv: list[str] | None = None) -> int:
             run.say(f"warm start from {run.config['parent']['checkpoint']} ({run.config['parent']['key']})")
         run.write_run_files(resumed=args.resume)
         try:
-            run.train(None if args.time_limit is None else args.time_limit * 60.0)
+            run.train(None if args.time_limit is None else args.time_limit * 60.0, args.stop_at_success)
         except KeyboardInterrupt:
             try:
                 run.save("latest", run.last_eval)
