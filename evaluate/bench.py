@@ -13,8 +13,8 @@ JSON shape (stable across versions; sections add keys)::
      "batched_none_vs_vmas": X, "batched_min_vs_vmas": X, "orca_B1024_time_vs_rvo2_N3": X, ...},
      "orca_us_per_robot_step": {"N3": {"B1": US, "B1024": US}, "N5": ..., "N10": ...},
      "gap_planning_ms": {"lattice": {"N3": MS, "N5": ..., "N10": ...}, "ompl": {...}},
-     "maddpg_updates_per_s": {"N3": {"paper": UPS, "shipped": UPS}, "N5": ...},
-     "maddpg_training_env_steps_per_s": {"N3_K3": STEPS_PER_S, "N5_K3": ...},
+     "maddpg_updates_per_s": {"N3": {"paper": UPS, "yaml": UPS, "shipped": UPS, "set": UPS}, "N5": ...},
+     "maddpg_training_env_steps_per_s": {"N3_K3": {"yaml": STEPS_PER_S, "shipped": STEPS_PER_S}, "N5_K3": ...},
      "rvo2_us_per_agent_step": {"N3": US, ...}}   (the last one with --peers)
 
 The ``--json`` file also records ``"machine"`` (CPU model, cores, Python and library versions): peer speeds
@@ -196,37 +196,45 @@ def gap(seconds: float) -> dict[str, dict[str, float]]:
             for backend in ("lattice", "ompl")}
 
 
-def maddpg_updates(seconds: float) -> dict[str, dict[str, float]]:
-    """MADDPG update rounds per second (critics + actors + targets), N = 3 and 5, one torch thread, random
-    data in the buffer (K = 3).
+# The flags every shipped holonomic marl-rvo checkpoint was trained with on top of the YAML (their command.txt).
+SHIPPED_MADDPG_FLAGS = {"critic": "team", "n_step": 3}
 
-    ``paper``: the paper's network (2-layer MLPs, hidden 128, one per robot, batch 1024); ``shipped``: the
-    shipped ``marl-rvo`` YAML's (one shared MLP with a robot one-hot, hidden 64, batch 256, per-robot
-    critics); ``team``: the same YAML with one team critic (``critic: team``, the shipped N = 3, K = 2 and
-    K = 4 runs); ``set``: the same YAML with the size-agnostic set networks at hidden 32 (the curriculum runs').
+
+def maddpg_variants() -> dict[str, Any]:
+    """The MADDPG configurations the speed sections measure.
+
+    ``paper``: the paper's network (2-layer MLPs, hidden 128, one per robot, batch 1024); ``yaml``: the
+    ``marl-rvo`` YAML's defaults (one shared MLP with a robot one-hot, hidden 64, batch 256, per-robot
+    critics); ``shipped``: the YAML with the shipped checkpoints' flags (one team critic, 3-step targets);
+    ``set``: the shipped flags with the size-agnostic set networks at hidden 32 (the set-network runs').
     """
-    from evaluate.bench_maddpg import measure_update_speed
     from toolkit.maddpg import MADDPGConfig
     from toolkit.train import load_config
 
-    shipped = load_config("marl-rvo")["algo"]
-    variants = {"paper": MADDPGConfig(hidden=128, batch_size=1024),
-                "shipped": MADDPGConfig.from_dict(shipped),
-                "team": MADDPGConfig.from_dict({**shipped, "critic": "team"}),
-                "set": MADDPGConfig.from_dict({**shipped, "network": "set", "hidden": 32})}
+    yaml = load_config("marl-rvo")["algo"]
+    shipped = {**yaml, **SHIPPED_MADDPG_FLAGS}
+    return {"paper": MADDPGConfig(hidden=128, batch_size=1024),
+            "yaml": MADDPGConfig.from_dict(yaml),
+            "shipped": MADDPGConfig.from_dict(shipped),
+            "set": MADDPGConfig.from_dict({**shipped, "network": "set", "hidden": 32})}
+
+
+def maddpg_updates(seconds: float) -> dict[str, dict[str, float]]:
+    """MADDPG update rounds per second (critics + actors + targets) of each of ``maddpg_variants``, N = 3 and 5,
+    one torch thread, random data in the buffer (K = 3)."""
+    from evaluate.bench_maddpg import measure_update_speed
+
+    variants = maddpg_variants()
     return {f"N{n}": {name: measure_update_speed(n, 3, seconds=seconds, config=config)["updates_per_s"]
                       for name, config in variants.items()} for n in (3, 5)}
 
 
 def maddpg_training(seconds: float) -> dict[str, dict[str, float]]:
-    """Training env-steps/s of MARL+RVO (sigmoid world, updates running) with the shipped ``marl-rvo`` YAML
-    (``shipped``: per-robot critics) and with its team critic (``team``)."""
+    """Training env-steps/s of MARL+RVO (sigmoid world, updates running) with the ``yaml`` and ``shipped``
+    configurations of ``maddpg_variants``."""
     from evaluate.bench_maddpg import measure_training_speed
-    from toolkit.maddpg import MADDPGConfig
-    from toolkit.train import load_config
 
-    yaml = load_config("marl-rvo")["algo"]
-    variants = {"shipped": MADDPGConfig.from_dict(yaml), "team": MADDPGConfig.from_dict({**yaml, "critic": "team"})}
+    variants = {name: config for name, config in maddpg_variants().items() if name in ("yaml", "shipped")}
     return {f"N{n}_K3": {name: measure_training_speed(n, 3, "sigmoid", seconds=seconds, config=config)["env_steps_per_s"]
                          for name, config in variants.items()} for n in (3, 5)}
 

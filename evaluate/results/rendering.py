@@ -312,9 +312,9 @@ def section_bench(results: Results) -> list[str]:
         if not isinstance(data, dict):
             raise ResultsError(f"{extra}: not a bench report (top level is not an object)")
         lines += ["", f"MADDPG update rounds per second (`paper`: hidden 128, one network per robot, batch 1024; "
-                  f"`shipped`: the marl-rvo YAML, hidden 64, shared, batch 256, per-robot critics; `team`: the same "
-                  f"with one team critic; `set`: the set networks, hidden 32) and training env-steps/s of the "
-                  f"MARL+RVO YAML, from "
+                  f"`yaml`: the marl-rvo YAML, hidden 64, shared, batch 256, per-robot critics; `shipped`: the same "
+                  f"with the shipped checkpoints' team critic and 3-step targets; `set`: that with the set networks, "
+                  f"hidden 32) and training env-steps/s of MARL+RVO in the `yaml` and `shipped` configurations, from "
                   f"`{show(extra)}` (`{MADDPG_BENCH_COMMAND} {show(extra)}`):", ""]
         lines += table(["measure", "value"], [[f"`{k}`", _number(v)] for k, v in _flatten(
             {k: v for k, v in data.items() if k != "machine"})])
