@@ -383,10 +383,32 @@ def test_chamfer_signal_is_both_sides_nearest_costs_and_relabeling_invariant() -
     assert rewards.potential(moved, "chamfer")[0] > rewards.potential(world, "chamfer")[0]
 
 
+def test_the_heading_gate_keeps_the_metric_at_the_goal_and_drops_the_heading_far_from_it() -> None:
+    """``heading_range`` r: cost d + exp(-d / r) D_c. A robot on its goal keeps the full heading error (coverage is
+    unchanged), a robot 0.5 m away keeps exp(-5) of it; the gated signal stays relabeling-invariant."""
+    world, other = _relabeled_world(np.array([2, 0, 3, 1]), np.array([3, 1, 0, 2]), np.array([1, 2, 0]))
+    d, heading = world.goal_distances(), world.heading_distances()
+    gated = rewards.pair_costs(world, heading_range=0.1)
+    assert np.allclose(gated, d + np.exp(-d / 0.1) * heading) and np.allclose(rewards.pair_costs(world), d + heading)
+    far = d > 0.5
+    assert far.any() and np.all(gated[far] - d[far] <= np.exp(-5.0) * 2 + 1e-12)  # D_c <= 2
+    s = world.scenario()
+    on_goal = World(world.config, num_envs=6, seed=11)  # robot 0 on goal 0's position, facing away from its heading
+    starts, headings = s.starts.copy(), s.start_headings.copy()
+    starts[:, 0], headings[:, 0] = s.goals[:, 0, :2], s.goals[:, 0, 2] + np.pi / 2
+    on_goal.reset(scenarios=Scenario(starts, headings, s.goals, s.obstacle_centres, s.obstacle_radii))
+    assert np.allclose(rewards.pair_costs(on_goal, 0.1)[:, 0, 0], 1.0, atol=1e-6)  # the full D_c = 1 - cos(pi/2)
+    signal = MADDPGConfig(heading_range=0.1, shaping_weight=1.0, dense_weight=1.0).training_signal
+    assert np.allclose(signal.before(world), signal.before(other))
+    assert np.allclose(rewards.nearest_terms(world, 1.0, 0.1).sum(1), rewards.nearest_terms(other, 1.0, 0.1).sum(1))
+    with pytest.raises(ValueError, match="heading_range"):
+        MADDPGConfig(heading_range=-0.1)
+
+
 def test_retired_options_load_at_their_only_value_and_are_refused_otherwise() -> None:
     old = {"goal_order": "global", "effort_weight": 0.0, "target_noise": 0.0, "policy_delay": 1, "reward_scale": 1.0,
            "shaping_per_robot": False, "goal_fine_scale": 0.0, "target_noise_clip": 0.5, "shaping_potential": "assignment",
-           "dense_weight": 1.0, "dense_per_robot": True, "hidden": 64, "heading_range": 0.0}
+           "dense_weight": 1.0, "dense_per_robot": True, "hidden": 64}
     config = MADDPGConfig.from_dict(old)
     assert config.reward_signal == "assignment" and config.network == "mlp"
     with pytest.raises(ValueError, match="goal_order"):

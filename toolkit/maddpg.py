@@ -54,12 +54,14 @@ Design choices (documented here once):
 - Exploration: uniform random actions until ``learning_starts`` transitions are stored, then Gaussian
   noise with a standard deviation decaying linearly from ``noise_start`` to ``noise_end`` over the first
   ``exploration_fraction`` of the run.
+- ``turn_command``: the actor's torque output is read as a turn-rate command and a fixed inner loop turns
+  it into the torque that reaches it in one step (``toolkit/turn_command.py``); the buffer and the critics
+  keep the commands, only the world gets torques (``MADDPGTrainer.world_actions``).
 - As in openai/maddpg, the actor loss adds ``actor_reg * mean(pre_tanh^2)`` so the tanh does not saturate.
 - Update ratio: every ``train_every`` batched world steps, ``updates_per_step`` gradient rounds; one round
   samples one minibatch, updates the critic(s), then the actor(s), then soft-updates every target network.
 - Options that were tried and rejected (TD3 target smoothing and policy delay, per-robot goal ordering,
-  centimetre goal features, an effort penalty, per-robot shaping, a reward scale, a distance gate on the
-  signal's heading error) are recorded in
+  centimetre goal features, an effort penalty, per-robot shaping, a reward scale) are recorded in
   ``docs/TUNING.md``; old checkpoints that name them at their defaults still load (``MADDPGConfig.from_dict``).
 """
 
@@ -88,7 +90,7 @@ CRITICS: tuple[str, ...] = ("per-robot", "team")
 RETIRED_OPTIONS: dict[str, Any] = {"target_noise": 0.0, "target_noise_clip": 0.5, "policy_delay": 1,
                                    "goal_order": "global", "goal_teammate": False, "goal_fine_scale": 0.0,
                                    "effort_weight": 0.0, "shaping_per_robot": False, "reward_scale": 1.0,
-                                   "heading_range": 0.0, "action_gain": 1.0}
+                                   "action_gain": 1.0}
 RENAMED_OPTIONS: dict[str, str] = {"shaping_potential": "reward_signal"}
 
 
@@ -117,6 +119,7 @@ class MADDPGConfig(DictConfig):
     shaping_weight: float = 0.0  # potential-based shaping on reward_signal's potential; 0 = off
     dense_weight: float = 0.0  # NOT potential-based: + dense_weight * reward_signal's terms of s' per step
     shaping_precision: float = 0.0  # weight of the near-goal well in the signal (toolkit/rewards.py)
+    heading_range: float = 0.0  # m; > 0: the signal's heading error weighs exp(-d / heading_range) (rewards.py)
     dense_per_robot: bool = False  # "assignment" only: critic n's dense term is robot n's own share (B, N)
     noise_start: float = 0.3  # Gaussian exploration std on actions in [-1, 1]
     noise_end: float = 0.05
@@ -160,7 +163,7 @@ class MADDPGConfig(DictConfig):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}: must be > 0, got {getattr(self, name)}")
         for name in ("noise_start", "noise_end", "actor_reg", "learning_starts", "shaping_weight", "dense_weight",
-                     "shaping_precision"):
+                     "shaping_precision", "heading_range"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
         if self.frame not in FRAMES:
@@ -198,7 +201,7 @@ class MADDPGConfig(DictConfig):
     @property
     def training_signal(self) -> TrainingSignal:
         return TrainingSignal(self.reward_signal, self.shaping_weight, self.dense_weight, self.shaping_precision,
-                              self.dense_per_robot, self.gamma)
+                              self.dense_per_robot, self.gamma, self.heading_range)
 
     @property
     def assignment_free(self) -> bool:

@@ -42,25 +42,30 @@ def _well(cost: np.ndarray, precision: float, epsilon: float) -> np.ndarray:
     return cost + precision * -np.expm1(-cost / epsilon) if precision else cost
 
 
-def pair_costs(world: World) -> np.ndarray:
-    """Coverage metric of every robot-goal pair, ``d_ij + D_c(i, j)``, ``(B, N robots, M goals)``."""
-    return world.goal_distances() + world.heading_distances()
+def pair_costs(world: World, heading_range: float = 0.0) -> np.ndarray:
+    """Coverage metric of every robot-goal pair, ``d_ij + D_c(i, j)``, ``(B, N robots, M goals)``. With
+    ``heading_range`` ``r > 0`` (m) the heading error is gated by distance, ``d_ij + exp(-d_ij / r) D_c(i, j)``:
+    far from a goal only the distance counts (a robot's heading then does not decide which robot is a goal's
+    best), at the goal the full metric does, so the minimum (0) and the covered states are unchanged."""
+    distances = world.goal_distances()
+    heading = world.heading_distances()
+    return distances + (heading * np.exp(-distances / heading_range) if heading_range else heading)
 
 
-def goal_costs(world: World) -> np.ndarray:
+def goal_costs(world: World, heading_range: float = 0.0) -> np.ndarray:
     """Coverage metric of every goal's best robot, ``c_j = min_i (d_ij + D_c(i, j))``, ``(B, M)``."""
-    return pair_costs(world).min(axis=1)
+    return pair_costs(world, heading_range).min(axis=1)
 
 
-def nearest_terms(world: World, precision: float = 0.0) -> np.ndarray:
+def nearest_terms(world: World, precision: float = 0.0, heading_range: float = 0.0) -> np.ndarray:
     """Minus each goal's best-robot cost (plus well), ``(B, M)``; assignment-free, relabeling-invariant."""
-    return -_well(goal_costs(world), precision, world.config.coverage_threshold)
+    return -_well(goal_costs(world, heading_range), precision, world.config.coverage_threshold)
 
 
-def chamfer_terms(world: World, precision: float = 0.0) -> np.ndarray:
+def chamfer_terms(world: World, precision: float = 0.0, heading_range: float = 0.0) -> np.ndarray:
     """The goal-side terms of ``nearest_terms`` and minus each robot's cost to its best goal, ``(B, M + N)``;
     assignment-free and relabeling-invariant."""
-    cost = pair_costs(world)
+    cost = pair_costs(world, heading_range)
     return -_well(np.concatenate([cost.min(axis=1), cost.min(axis=2)], axis=1), precision,
                   world.config.coverage_threshold)
 
@@ -68,10 +73,10 @@ def chamfer_terms(world: World, precision: float = 0.0) -> np.ndarray:
 _PERMUTATIONS: dict[int, np.ndarray] = {}
 
 
-def assignment_terms(world: World, precision: float = 0.0) -> np.ndarray:
+def assignment_terms(world: World, precision: float = 0.0, heading_range: float = 0.0) -> np.ndarray:
     """Each robot's term ``(B, N)`` along the best (min-sum) robot-to-goal permutation, found by enumerating
     the ``N!`` permutations: minus its coverage metric (plus well) to the goal that permutation gives it."""
-    cost = pair_costs(world)
+    cost = pair_costs(world, heading_range)
     n = cost.shape[1]
     perms = _PERMUTATIONS.get(n)
     if perms is None:
@@ -85,9 +90,9 @@ TERMS: dict[str, Callable[..., np.ndarray]] = {"nearest": nearest_terms, "chamfe
                                                "assignment": assignment_terms}
 
 
-def potential(world: World, signal: str, precision: float = 0.0) -> np.ndarray:
+def potential(world: World, signal: str, precision: float = 0.0, heading_range: float = 0.0) -> np.ndarray:
     """Team potential ``Phi(s)`` ``(B,)``: the signal's terms summed."""
-    return TERMS[signal](world, precision).sum(axis=1)
+    return TERMS[signal](world, precision, heading_range).sum(axis=1)
 
 
 @dataclass(frozen=True)
@@ -105,6 +110,7 @@ class TrainingSignal:
     precision: float = 0.0
     per_robot: bool = False
     gamma: float = 0.95
+    heading_range: float = 0.0  # m; > 0 gates the metric's heading error by distance (``pair_costs``)
 
     def __post_init__(self) -> None:
         if self.signal not in SIGNALS:
@@ -123,14 +129,14 @@ class TrainingSignal:
 
     def before(self, world: World) -> np.ndarray | None:
         """``Phi(s)`` ``(B,)`` before the step (``None`` without shaping)."""
-        return potential(world, self.signal, self.precision) if self.shaping_weight else None
+        return potential(world, self.signal, self.precision, self.heading_range) if self.shaping_weight else None
 
     def rewards(self, world: World, team_reward: np.ndarray, terminated: np.ndarray,
                 before: np.ndarray | None) -> np.ndarray:
         """The stored reward after the step: ``(B,)`` team, or ``(B, N)`` with ``per_robot_rewards``."""
         if not self.active:
             return team_reward
-        terms = TERMS[self.signal](world, self.precision)  # (B, M), (B, M + N) or (B, N)
+        terms = TERMS[self.signal](world, self.precision, self.heading_range)  # (B, M), (B, M + N) or (B, N)
         rewards = team_reward.astype(np.float64)
         if self.shaping_weight:  # Phi(terminal) = 0 keeps the shaping policy-invariant in episodic tasks
             after = np.where(terminated, 0.0, terms.sum(axis=1))
