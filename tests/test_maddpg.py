@@ -408,7 +408,7 @@ def test_the_heading_gate_keeps_the_metric_at_the_goal_and_drops_the_heading_far
 def test_retired_options_load_at_their_only_value_and_are_refused_otherwise() -> None:
     old = {"goal_order": "global", "effort_weight": 0.0, "target_noise": 0.0, "policy_delay": 1, "reward_scale": 1.0,
            "shaping_per_robot": False, "goal_fine_scale": 0.0, "target_noise_clip": 0.5, "shaping_potential": "assignment",
-           "dense_weight": 1.0, "dense_per_robot": True, "hidden": 64}
+           "dense_weight": 1.0, "dense_per_robot": True, "hidden": 64, "turn_command": False}
     config = MADDPGConfig.from_dict(old)
     assert config.reward_signal == "assignment" and config.network == "mlp"
     with pytest.raises(ValueError, match="goal_order"):

@@ -54,14 +54,12 @@ Design choices (documented here once):
 - Exploration: uniform random actions until ``learning_starts`` transitions are stored, then Gaussian
   noise with a standard deviation decaying linearly from ``noise_start`` to ``noise_end`` over the first
   ``exploration_fraction`` of the run.
-- ``turn_command``: the actor's torque output is read as a turn-rate command and a fixed inner loop turns
-  it into the torque that reaches it in one step (``toolkit/turn_command.py``); the buffer and the critics
-  keep the commands, only the world gets torques (``MADDPGTrainer.world_actions``).
 - As in openai/maddpg, the actor loss adds ``actor_reg * mean(pre_tanh^2)`` so the tanh does not saturate.
 - Update ratio: every ``train_every`` batched world steps, ``updates_per_step`` gradient rounds; one round
   samples one minibatch, updates the critic(s), then the actor(s), then soft-updates every target network.
 - Options that were tried and rejected (TD3 target smoothing and policy delay, per-robot goal ordering,
-  centimetre goal features, an effort penalty, per-robot shaping, a reward scale) are recorded in
+  centimetre goal features, an effort penalty, per-robot shaping, a reward scale, turn-rate commands) are
+  recorded in
   ``docs/TUNING.md``; old checkpoints that name them at their defaults still load (``MADDPGConfig.from_dict``).
 """
 
@@ -89,7 +87,7 @@ CRITICS: tuple[str, ...] = ("per-robot", "team")
 RETIRED_OPTIONS: dict[str, Any] = {"target_noise": 0.0, "target_noise_clip": 0.5, "policy_delay": 1,
                                    "goal_order": "global", "goal_teammate": False, "goal_fine_scale": 0.0,
                                    "effort_weight": 0.0, "shaping_per_robot": False, "reward_scale": 1.0,
-                                   "action_gain": 1.0}
+                                   "action_gain": 1.0, "turn_command": False}
 RENAMED_OPTIONS: dict[str, str] = {"shaping_potential": "reward_signal"}
 
 
