@@ -48,13 +48,4 @@ algo:
   seed: 0
   critic: team
   n_step: 3
-parent:
-  checkpoint: checkpoints/marl-rvo/N3_K2_unicycle
-  method: marl-rvo
-  key: N3_K2_unicycle
-  steps: 23000000
-  wall_time_s: 2570.928
-  chain_wall_time_s: 2570.928
-  files:
-    model.pt: b2cea51126a4449766ef68ab210073dbb6ae040fc4bb734c96ac96b4255485e5
-    training.pt: 83047a510f6466e0a16a49e52997f006c9d6a13636252251783dadebbf1098df
+  heading_range: 0.1
