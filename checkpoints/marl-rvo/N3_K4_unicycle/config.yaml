@@ -48,13 +48,4 @@ algo:
   seed: 0
   critic: team
   n_step: 3
-parent:
-  checkpoint: runs/s16_uniK3_from_K2/best
-  method: marl-rvo
-  key: N3_K3_unicycle
-  steps: 2000000
-  wall_time_s: 605.616
-  chain_wall_time_s: 3176.544
-  files:
-    model.pt: 6ad8d0a8c521e63b165709c2d53f5920ece8739632dcf7aaf36289e8ff5bba1c
-    training.pt: 51d1682e11feac6e593f8b42d648661311be6140e4e97efc1243f38dc1026daf
+  heading_range: 0.1
