@@ -58,7 +58,7 @@ Design choices (documented here once):
 - Update ratio: every ``train_every`` batched world steps, ``updates_per_step`` gradient rounds; one round
   samples one minibatch, updates the critic(s), then the actor(s), then soft-updates every target network.
 - Options that were tried and rejected (TD3 target smoothing and policy delay, per-robot goal ordering,
-  centimetre goal features, an effort penalty, per-robot shaping, a reward scale, turn-rate commands) are
+  centimetre goal features, an effort penalty, per-robot shaping, a reward scale, an action gain, turn-rate commands) are
   recorded in
   ``docs/TUNING.md``; old checkpoints that name them at their defaults still load (``MADDPGConfig.from_dict``).
 """
