@@ -54,6 +54,9 @@ Design choices (documented here once):
 - Exploration: uniform random actions until ``learning_starts`` transitions are stored, then Gaussian
   noise with a standard deviation decaying linearly from ``noise_start`` to ``noise_end`` over the first
   ``exploration_fraction`` of the run.
+- Learning rates: constant (``lr_final = 1``, the paper's), or from ``lr_decay_start`` of the run on falling
+  linearly to ``lr_final`` times their value at the last timestep, so late checkpoints differ less from one
+  another (the schedule counts transitions, like exploration; set ``--timesteps`` to the run's length).
 - As in openai/maddpg, the actor loss adds ``actor_reg * mean(pre_tanh^2)`` so the tanh does not saturate.
 - Update ratio: every ``train_every`` batched world steps, ``updates_per_step`` gradient rounds; one round
   samples one minibatch, updates the critic(s), then the actor(s), then soft-updates every target network.
@@ -108,6 +111,8 @@ class MADDPGConfig(DictConfig):
     heads: int = 4  # attention heads of the "set" actor
     actor_lr: float = 1e-3  # Adam (*paper*); *ref* 1e-2
     critic_lr: float = 1e-3
+    lr_final: float = 1.0  # both learning rates' factor at the last timestep (1 = constant, *paper*)
+    lr_decay_start: float = 0.0  # fraction of total timesteps after which the factor falls linearly to lr_final
     tau: float = 0.01  # soft target update, *ref*
     grad_clip: float = 0.5  # max gradient norm per network, *ref*
     actor_reg: float = 1e-3  # weight of mean(pre_tanh^2) in the actor loss, *ref*
@@ -182,6 +187,10 @@ class MADDPGConfig(DictConfig):
             raise ValueError(f"hidden: must be a multiple of heads ({self.heads}) for the 'set' network, got {self.hidden}")
         if not 0.0 <= self.exploration_fraction <= 1.0:
             raise ValueError(f"exploration_fraction: must lie in [0, 1], got {self.exploration_fraction}")
+        if not 0.0 < self.lr_final <= 1.0:
+            raise ValueError(f"lr_final: must lie in (0, 1], got {self.lr_final}")
+        if not 0.0 <= self.lr_decay_start < 1.0:
+            raise ValueError(f"lr_decay_start: must lie in [0, 1), got {self.lr_decay_start}")
 
     @property
     def team_critic(self) -> bool:
@@ -430,6 +439,11 @@ class MADDPG(nn.Module):
         self.critic_optimizer = flat_parameters.adam(self.flat["critics"], config.critic_lr)
         self.updates = 0
 
+    def scale_learning_rates(self, factor: float) -> None:
+        """Set both optimizers' learning rates to ``factor`` times the configured ones."""
+        self.actor_optimizer.param_groups[0]["lr"] = self.config.actor_lr * factor
+        self.critic_optimizer.param_groups[0]["lr"] = self.config.critic_lr * factor
+
     def q_values(self, critics: nn.Module, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """``(b, 1)`` team value (``"set"``) or ``(b, N)`` per-robot values of the joint action ``(b, N, A)``."""
         if self.team_critic:
@@ -566,7 +580,7 @@ class MADDPGTrainer:
 
     def scalars(self) -> dict[str, float]:
         """The last update's losses and norms and the exploration noise, for the training log."""
-        return {**self.last_metrics, "train/noise_std": self.noise_std()}
+        return {**self.last_metrics, "train/noise_std": self.noise_std(), "train/lr_factor": self.lr_factor()}
 
     def set_logger(self, folder: str) -> None:
         """MADDPG logs through ``scalars`` only (the training CLI writes them)."""
@@ -577,6 +591,14 @@ class MADDPGTrainer:
         span = c.exploration_fraction * max(self.total_timesteps, 1)
         fraction = 1.0 if span <= 0 else min(1.0, self.steps / span)
         return c.noise_start + (c.noise_end - c.noise_start) * fraction
+
+    def lr_factor(self) -> float:
+        """Factor of both learning rates now: 1 until ``lr_decay_start`` of the run, then linear to ``lr_final``."""
+        c = self.config
+        start = c.lr_decay_start * self.total_timesteps
+        span = max(self.total_timesteps - start, 1.0)
+        fraction = min(1.0, max(0.0, (self.steps - start) / span))
+        return 1.0 + (c.lr_final - 1.0) * fraction
 
     def explore(self, obs: np.ndarray) -> np.ndarray:
         """Behaviour actions ``(B, N, A)``: uniform during warm-up, then policy + Gaussian noise, in [-1, 1]."""
@@ -623,6 +645,8 @@ class MADDPGTrainer:
         if self.steps < self.warmup_until or self.buffer.size < c.batch_size:
             return
         if (self.steps // self.world.num_envs) % c.train_every == 0:
+            if c.lr_final != 1.0:
+                self.agent.scale_learning_rates(self.lr_factor())
             for _ in range(c.updates_per_step):
                 self.last_metrics = self.agent.update(self.buffer.sample(c.batch_size, self.sampler))
 
