@@ -702,3 +702,27 @@ def test_n_step_trainer_fills_the_buffer_with_every_transition() -> None:
     assert 25 * 4 - 4 * 2 <= trainer.buffer.size <= 25 * 4
     discounts = trainer.buffer.discounts[:trainer.buffer.size]
     assert torch.isclose(discounts, torch.tensor(0.95 ** 3)).float().mean() > 0.5
+
+
+def test_learning_rate_decay_is_constant_then_linear_to_lr_final_and_reaches_the_optimizers() -> None:
+    config = MADDPGConfig(hidden=16, num_envs=4, batch_size=16, learning_starts=16, lr_final=0.1, lr_decay_start=0.5,
+                          actor_lr=1e-3, critic_lr=2e-3)
+    trainer = MADDPGTrainer(config, WorldConfig(robots=2, obstacles=1, episode_length=10))
+    trainer.total_timesteps = 400
+    factors = {}
+    for steps in (0, 200, 300, 400, 800):
+        trainer.steps = steps
+        factors[steps] = trainer.lr_factor()
+    assert factors[0] == factors[200] == 1.0
+    assert factors[300] == pytest.approx(0.55) and factors[400] == factors[800] == pytest.approx(0.1)
+    trainer.steps, trainer.total_timesteps = 0, 300
+    trainer.learn(240)  # a 300-transition schedule; the last update round ran at 240: factor 1 - 0.9 * 90 / 150
+    expected = 1.0 - 0.9 * (240 - 150) / 150
+    assert trainer.agent.actor_optimizer.param_groups[0]["lr"] == pytest.approx(1e-3 * expected)
+    assert trainer.agent.critic_optimizer.param_groups[0]["lr"] == pytest.approx(2e-3 * expected)
+    constant = MADDPGTrainer(dataclasses.replace(config, lr_final=1.0), WorldConfig(robots=2, obstacles=1, episode_length=10))
+    constant.learn(100)
+    assert constant.agent.actor_optimizer.param_groups[0]["lr"] == 1e-3  # the paper's constant rate
+    for bad in ({"lr_final": 0.0}, {"lr_final": 1.5}, {"lr_decay_start": 1.0}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            MADDPGConfig(**bad)
