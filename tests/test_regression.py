@@ -65,7 +65,7 @@ LEARNED_PINNED = {
     ("marl-rvo", 3, 2, "holonomic"): (0, 99, 3405),
     ("marl-rvo", 3, 2, "unicycle"): (0, 76, 13338),
     ("marl-rvo", 3, 3, "holonomic"): (0, 97, 4001),
-    ("marl-rvo", 3, 3, "unicycle"): (0, 83, 12075),
+    ("marl-rvo", 3, 3, "unicycle"): (0, 92, 10229),
     ("marl-rvo", 3, 4, "holonomic"): (0, 95, 4575),
     ("marl-rvo", 3, 4, "unicycle"): (0, 71, 15527),
     ("marl-rvo", 4, 3, "holonomic"): (0, 89, 6490),

@@ -2,7 +2,7 @@ method: marl-rvo
 algorithm: maddpg
 train_safety: sigmoid
 eval_safety: min
-timesteps: 100000000
+timesteps: 15000000
 eval_every: 250000
 eval_episodes: 200
 eval_seed: 20000
@@ -38,7 +38,7 @@ algo:
   shaping_precision: 1.0
   noise_start: 0.1
   noise_end: 0.05
-  exploration_fraction: 0.02
+  exploration_fraction: 0.13333333333333333
   learning_starts: 25600
   train_every: 1
   updates_per_step: 1
@@ -49,3 +49,5 @@ algo:
   critic: team
   n_step: 3
   heading_range: 0.1
+  lr_final: 0.1
+  lr_decay_start: 0.5
