@@ -585,20 +585,20 @@ class MADDPGTrainer:
     def set_logger(self, folder: str) -> None:
         """MADDPG logs through ``scalars`` only (the training CLI writes them)."""
 
-    # exploration schedule
+    # schedules over environment transitions
+    def _linear(self, first: float, last: float, begin: float, end: float) -> float:
+        """``first`` until transition ``begin``, linear to ``last`` at ``end``, ``last`` after."""
+        fraction = 1.0 if end <= begin else min(1.0, max(0.0, (self.steps - begin) / (end - begin)))
+        return first + (last - first) * fraction
+
     def noise_std(self) -> float:
         c = self.config
-        span = c.exploration_fraction * max(self.total_timesteps, 1)
-        fraction = 1.0 if span <= 0 else min(1.0, self.steps / span)
-        return c.noise_start + (c.noise_end - c.noise_start) * fraction
+        return self._linear(c.noise_start, c.noise_end, 0.0, c.exploration_fraction * max(self.total_timesteps, 1))
 
     def lr_factor(self) -> float:
         """Factor of both learning rates now: 1 until ``lr_decay_start`` of the run, then linear to ``lr_final``."""
         c = self.config
-        start = c.lr_decay_start * self.total_timesteps
-        span = max(self.total_timesteps - start, 1.0)
-        fraction = min(1.0, max(0.0, (self.steps - start) / span))
-        return 1.0 + (c.lr_final - 1.0) * fraction
+        return self._linear(1.0, c.lr_final, c.lr_decay_start * self.total_timesteps, float(self.total_timesteps))
 
     def explore(self, obs: np.ndarray) -> np.ndarray:
         """Behaviour actions ``(B, N, A)``: uniform during warm-up, then policy + Gaussian noise, in [-1, 1]."""
@@ -645,8 +645,7 @@ class MADDPGTrainer:
         if self.steps < self.warmup_until or self.buffer.size < c.batch_size:
             return
         if (self.steps // self.world.num_envs) % c.train_every == 0:
-            if c.lr_final != 1.0:
-                self.agent.scale_learning_rates(self.lr_factor())
+            self.agent.scale_learning_rates(self.lr_factor())
             for _ in range(c.updates_per_step):
                 self.last_metrics = self.agent.update(self.buffer.sample(c.batch_size, self.sampler))
 
