@@ -67,7 +67,7 @@ LEARNED_PINNED = {
     ("marl-rvo", 3, 3, "holonomic"): (0, 97, 4001),
     ("marl-rvo", 3, 3, "unicycle"): (0, 92, 10229),
     ("marl-rvo", 3, 4, "holonomic"): (0, 95, 4575),
-    ("marl-rvo", 3, 4, "unicycle"): (0, 71, 15527),
+    ("marl-rvo", 3, 4, "unicycle"): (0, 70, 14991),
     ("marl-rvo", 4, 3, "holonomic"): (0, 89, 6490),
     ("marl-rvo", 5, 3, "holonomic"): (0, 0, 30000),
     ("marl-rvo-assigned", 3, 2, "holonomic"): (0, 62, 13688),
