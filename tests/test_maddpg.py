@@ -405,44 +405,11 @@ def test_the_heading_gate_keeps_the_metric_at_the_goal_and_drops_the_heading_far
         MADDPGConfig(heading_range=-0.1)
 
 
-def test_the_alignment_term_charges_the_turn_far_from_a_goal_and_nothing_on_it() -> None:
-    """``alignment_weight`` w: + (1 - exp(-d / r)) w (1 - |cos b|), b the angle between a robot's heading and its
-    line to the goal. Facing the goal or driving at it in reverse costs nothing extra, a robot across the line
-    pays (1 - exp(-d / r)) w, a robot on its goal nothing (coverage unchanged); the signal stays
-    relabeling-invariant and refuses the term without the gate."""
-    world, other = _relabeled_world(np.array([2, 0, 3, 1]), np.array([3, 1, 0, 2]), np.array([1, 2, 0]))
-    s = world.scenario()
-    offset = s.goals[:, 0, :2] - s.starts[:, 0]  # robot 0's line to goal 0, (B, 2)
-    bearing, d = np.arctan2(offset[:, 1], offset[:, 0]), np.hypot(offset[:, 0], offset[:, 1])
-    scene = World(world.config, num_envs=6, seed=11)
-    costs = {}
-    for name, heading in {"facing": bearing, "reverse": bearing + np.pi, "across": bearing + np.pi / 2,
-                          "on_goal": None}.items():
-        starts, headings = s.starts.copy(), s.start_headings.copy()
-        if heading is None:
-            starts[:, 0], headings[:, 0] = s.goals[:, 0, :2], s.goals[:, 0, 2]
-        else:
-            headings[:, 0] = heading
-        scene.reset(scenarios=Scenario(starts, headings, s.goals, s.obstacle_centres, s.obstacle_radii))
-        costs[name] = (rewards.pair_costs(scene, 0.1, 0.5)[:, 0, 0], rewards.pair_costs(scene, 0.1)[:, 0, 0])
-    for name in ("facing", "reverse", "on_goal"):
-        assert np.allclose(*costs[name], atol=1e-9), name
-    assert np.allclose(costs["on_goal"][0], 0.0, atol=1e-6)
-    assert np.allclose(costs["across"][0] - costs["across"][1], 0.5 * -np.expm1(-d / 0.1)) and (d > 0.3).all()
-    signal = MADDPGConfig(heading_range=0.1, alignment_weight=0.5, shaping_weight=1.0, dense_weight=1.0).training_signal
-    assert np.allclose(signal.before(world), signal.before(other))
-    assert not np.allclose(signal.before(world), MADDPGConfig(heading_range=0.1, shaping_weight=1.0).training_signal
-                           .before(world))  # the term is really in the potential
-    with pytest.raises(ValueError, match="alignment_weight"):
-        MADDPGConfig(alignment_weight=0.5)
-    with pytest.raises(ValueError, match="alignment_weight"):
-        MADDPGConfig(alignment_weight=-0.5, heading_range=0.1)
-
-
 def test_retired_options_load_at_their_only_value_and_are_refused_otherwise() -> None:
     old = {"goal_order": "global", "effort_weight": 0.0, "target_noise": 0.0, "policy_delay": 1, "reward_scale": 1.0,
            "shaping_per_robot": False, "goal_fine_scale": 0.0, "target_noise_clip": 0.5, "shaping_potential": "assignment",
-           "dense_weight": 1.0, "dense_per_robot": True, "hidden": 64, "turn_command": False}
+           "dense_weight": 1.0, "dense_per_robot": True, "hidden": 64, "turn_command": False,
+           "alignment_weight": 0.0}
     config = MADDPGConfig.from_dict(old)
     assert config.reward_signal == "assignment" and config.network == "mlp"
     with pytest.raises(ValueError, match="goal_order"):
@@ -453,6 +420,8 @@ def test_retired_options_load_at_their_only_value_and_are_refused_otherwise() ->
         MADDPGConfig.from_dict({**old, "action_gain": 1.25})
     with pytest.raises(ValueError, match="turn_command"):
         MADDPGConfig.from_dict({**old, "turn_command": True})
+    with pytest.raises(ValueError, match="alignment_weight"):
+        MADDPGConfig.from_dict({**old, "alignment_weight": 0.5})
 
 
 # --- size-agnostic networks --------------------------------------------------------------------------

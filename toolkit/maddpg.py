@@ -90,7 +90,7 @@ CRITICS: tuple[str, ...] = ("per-robot", "team")
 RETIRED_OPTIONS: dict[str, Any] = {"target_noise": 0.0, "target_noise_clip": 0.5, "policy_delay": 1,
                                    "goal_order": "global", "goal_teammate": False, "goal_fine_scale": 0.0,
                                    "effort_weight": 0.0, "shaping_per_robot": False, "reward_scale": 1.0,
-                                   "action_gain": 1.0, "turn_command": False}
+                                   "action_gain": 1.0, "turn_command": False, "alignment_weight": 0.0}
 RENAMED_OPTIONS: dict[str, str] = {"shaping_potential": "reward_signal"}
 
 
@@ -121,7 +121,6 @@ class MADDPGConfig(DictConfig):
     dense_weight: float = 0.0  # NOT potential-based: + dense_weight * reward_signal's terms of s' per step
     shaping_precision: float = 0.0  # weight of the near-goal well in the signal (toolkit/rewards.py)
     heading_range: float = 0.0  # m; > 0: the signal's heading error weighs exp(-d / heading_range) (rewards.py)
-    alignment_weight: float = 0.0  # m; > 0 (needs heading_range): far from a goal, + w (1 - |cos|) of the line to it
     dense_per_robot: bool = False  # "assignment" only: critic n's dense term is robot n's own share (B, N)
     noise_start: float = 0.3  # Gaussian exploration std on actions in [-1, 1]
     noise_end: float = 0.05
@@ -165,7 +164,7 @@ class MADDPGConfig(DictConfig):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}: must be > 0, got {getattr(self, name)}")
         for name in ("noise_start", "noise_end", "actor_reg", "learning_starts", "shaping_weight", "dense_weight",
-                     "shaping_precision", "heading_range", "alignment_weight"):
+                     "shaping_precision", "heading_range"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
         if self.frame not in FRAMES:
@@ -192,7 +191,6 @@ class MADDPGConfig(DictConfig):
             raise ValueError(f"lr_final: must lie in (0, 1], got {self.lr_final}")
         if not 0.0 <= self.lr_decay_start < 1.0:
             raise ValueError(f"lr_decay_start: must lie in [0, 1), got {self.lr_decay_start}")
-        self.training_signal  # noqa: B018 - TrainingSignal checks its own options (toolkit/rewards.py)
 
     @property
     def team_critic(self) -> bool:
@@ -208,7 +206,7 @@ class MADDPGConfig(DictConfig):
     @property
     def training_signal(self) -> TrainingSignal:
         return TrainingSignal(self.reward_signal, self.shaping_weight, self.dense_weight, self.shaping_precision,
-                              self.dense_per_robot, self.gamma, self.heading_range, self.alignment_weight)
+                              self.dense_per_robot, self.gamma, self.heading_range)
 
     @property
     def assignment_free(self) -> bool:

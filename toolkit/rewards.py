@@ -42,45 +42,30 @@ def _well(cost: np.ndarray, precision: float, epsilon: float) -> np.ndarray:
     return cost + precision * -np.expm1(-cost / epsilon) if precision else cost
 
 
-def pair_costs(world: World, heading_range: float = 0.0, alignment: float = 0.0) -> np.ndarray:
+def pair_costs(world: World, heading_range: float = 0.0) -> np.ndarray:
     """Coverage metric of every robot-goal pair, ``d_ij + D_c(i, j)``, ``(B, N robots, M goals)``. With
-    ``heading_range`` ``r > 0`` (m) the heading error is gated by distance, ``g_ij = exp(-d_ij / r)``,
-    ``d_ij + g_ij D_c(i, j)``: far from a goal only the distance counts (a robot's heading then does not decide
-    which robot is a goal's best), at the goal the full metric does, so the minimum (0) and the covered states
-    are unchanged. ``alignment`` ``w > 0`` (m, needs ``r > 0``) adds ``(1 - g_ij) w (1 - |cos b_ij|)``, ``b_ij``
-    the angle between robot i's heading and its line to goal j: far from a goal a robot pays for the turn it
-    still needs before it can drive at the goal (forward or in reverse), in metres of travel (``w`` about
-    ``max_speed`` times a quarter turn's time); zero on the goal, so the covered states are unchanged."""
+    ``heading_range`` ``r > 0`` (m) the heading error is gated by distance, ``d_ij + exp(-d_ij / r) D_c(i, j)``:
+    far from a goal only the distance counts (a robot's heading then does not decide which robot is a goal's
+    best), at the goal the full metric does, so the minimum (0) and the covered states are unchanged."""
     distances = world.goal_distances()
     heading = world.heading_distances()
-    if not heading_range:
-        return distances + heading
-    gate = np.exp(-distances / heading_range)
-    cost = distances + heading * gate
-    if alignment:
-        offsets = world.goals[:, None, :, :2] - world.positions[:, :, None, :]  # (B, N, M, 2)
-        along = np.abs(offsets[..., 0] * np.cos(world.headings)[..., None]
-                       + offsets[..., 1] * np.sin(world.headings)[..., None])  # |d cos b|, (B, N, M)
-        cost = cost + alignment * (1.0 - gate) * (1.0 - along / np.maximum(distances, 1e-9))
-    return cost
+    return distances + (heading * np.exp(-distances / heading_range) if heading_range else heading)
 
 
-def goal_costs(world: World, heading_range: float = 0.0, alignment: float = 0.0) -> np.ndarray:
+def goal_costs(world: World, heading_range: float = 0.0) -> np.ndarray:
     """Coverage metric of every goal's best robot, ``c_j = min_i (d_ij + D_c(i, j))``, ``(B, M)``."""
-    return pair_costs(world, heading_range, alignment).min(axis=1)
+    return pair_costs(world, heading_range).min(axis=1)
 
 
-def nearest_terms(world: World, precision: float = 0.0, heading_range: float = 0.0,
-                  alignment: float = 0.0) -> np.ndarray:
+def nearest_terms(world: World, precision: float = 0.0, heading_range: float = 0.0) -> np.ndarray:
     """Minus each goal's best-robot cost (plus well), ``(B, M)``; assignment-free, relabeling-invariant."""
-    return -_well(goal_costs(world, heading_range, alignment), precision, world.config.coverage_threshold)
+    return -_well(goal_costs(world, heading_range), precision, world.config.coverage_threshold)
 
 
-def chamfer_terms(world: World, precision: float = 0.0, heading_range: float = 0.0,
-                  alignment: float = 0.0) -> np.ndarray:
+def chamfer_terms(world: World, precision: float = 0.0, heading_range: float = 0.0) -> np.ndarray:
     """The goal-side terms of ``nearest_terms`` and minus each robot's cost to its best goal, ``(B, M + N)``;
     assignment-free and relabeling-invariant."""
-    cost = pair_costs(world, heading_range, alignment)
+    cost = pair_costs(world, heading_range)
     return -_well(np.concatenate([cost.min(axis=1), cost.min(axis=2)], axis=1), precision,
                   world.config.coverage_threshold)
 
@@ -88,11 +73,10 @@ def chamfer_terms(world: World, precision: float = 0.0, heading_range: float = 0
 _PERMUTATIONS: dict[int, np.ndarray] = {}
 
 
-def assignment_terms(world: World, precision: float = 0.0, heading_range: float = 0.0,
-                     alignment: float = 0.0) -> np.ndarray:
+def assignment_terms(world: World, precision: float = 0.0, heading_range: float = 0.0) -> np.ndarray:
     """Each robot's term ``(B, N)`` along the best (min-sum) robot-to-goal permutation, found by enumerating
     the ``N!`` permutations: minus its coverage metric (plus well) to the goal that permutation gives it."""
-    cost = pair_costs(world, heading_range, alignment)
+    cost = pair_costs(world, heading_range)
     n = cost.shape[1]
     perms = _PERMUTATIONS.get(n)
     if perms is None:
@@ -106,10 +90,9 @@ TERMS: dict[str, Callable[..., np.ndarray]] = {"nearest": nearest_terms, "chamfe
                                                "assignment": assignment_terms}
 
 
-def potential(world: World, signal: str, precision: float = 0.0, heading_range: float = 0.0,
-              alignment: float = 0.0) -> np.ndarray:
+def potential(world: World, signal: str, precision: float = 0.0, heading_range: float = 0.0) -> np.ndarray:
     """Team potential ``Phi(s)`` ``(B,)``: the signal's terms summed."""
-    return TERMS[signal](world, precision, heading_range, alignment).sum(axis=1)
+    return TERMS[signal](world, precision, heading_range).sum(axis=1)
 
 
 @dataclass(frozen=True)
@@ -128,7 +111,6 @@ class TrainingSignal:
     per_robot: bool = False
     gamma: float = 0.95
     heading_range: float = 0.0  # m; > 0 gates the metric's heading error by distance (``pair_costs``)
-    alignment_weight: float = 0.0  # m; > 0 (needs heading_range) charges the turn still needed far from a goal
 
     def __post_init__(self) -> None:
         if self.signal not in SIGNALS:
@@ -136,9 +118,6 @@ class TrainingSignal:
         if self.per_robot and self.signal != "assignment":
             raise ValueError("per_robot: per-robot rewards need the 'assignment' signal (the assignment-free "
                              "signal is one team reward, the same for every robot)")
-        if self.alignment_weight and not self.heading_range:
-            raise ValueError("alignment_weight: needs heading_range > 0 (the alignment term weighs 1 - exp(-d / "
-                             "heading_range), which is 0 without the gate)")
 
     @property
     def per_robot_rewards(self) -> bool:
@@ -150,15 +129,14 @@ class TrainingSignal:
 
     def before(self, world: World) -> np.ndarray | None:
         """``Phi(s)`` ``(B,)`` before the step (``None`` without shaping)."""
-        return (potential(world, self.signal, self.precision, self.heading_range, self.alignment_weight)
-                if self.shaping_weight else None)
+        return potential(world, self.signal, self.precision, self.heading_range) if self.shaping_weight else None
 
     def rewards(self, world: World, team_reward: np.ndarray, terminated: np.ndarray,
                 before: np.ndarray | None) -> np.ndarray:
         """The stored reward after the step: ``(B,)`` team, or ``(B, N)`` with ``per_robot_rewards``."""
         if not self.active:
             return team_reward
-        terms = TERMS[self.signal](world, self.precision, self.heading_range, self.alignment_weight)  # (B, M + ...)
+        terms = TERMS[self.signal](world, self.precision, self.heading_range)  # (B, M), (B, M + N) or (B, N)
         rewards = team_reward.astype(np.float64)
         if self.shaping_weight:  # Phi(terminal) = 0 keeps the shaping policy-invariant in episodic tasks
             after = np.where(terminated, 0.0, terms.sum(axis=1))

@@ -33,8 +33,8 @@ algo:                       # MADDPGConfig (toolkit/maddpg.py)
   heads: 4                  # attention heads of the "set" actor
   actor_lr: 1.0e-3          # Adam, paper
   critic_lr: 1.0e-3         # Adam
-  lr_final: 1.0             # both rates' factor at the last timestep, linear from lr_decay_start (unicycle K=2,3: 0.1)
-  lr_decay_start: 0.0       # fraction of timesteps before the decay begins (unicycle K=2,3: 0.5, with --timesteps)
+  lr_final: 1.0             # both rates' factor at the last timestep, linear from lr_decay_start (unicycle: 0.1)
+  lr_decay_start: 0.0       # fraction of timesteps before the decay begins (unicycle: 0.5, with --timesteps)
   tau: 0.01                 # soft target update
   grad_clip: 0.5            # max gradient norm per network
   actor_reg: 0.3            # weight of mean(pre_tanh^2): stops bang-bang dithering at the goals
