@@ -2,7 +2,7 @@ method: marl-rvo
 algorithm: maddpg
 train_safety: sigmoid
 eval_safety: min
-timesteps: 15000000
+timesteps: 25000000
 eval_every: 250000
 eval_episodes: 200
 eval_seed: 20000
@@ -40,7 +40,7 @@ algo:
   shaping_precision: 1.0
   noise_start: 0.1
   noise_end: 0.05
-  exploration_fraction: 0.13333333333333333
+  exploration_fraction: 0.08
   learning_starts: 25600
   train_every: 1
   updates_per_step: 1
