@@ -64,12 +64,25 @@ def training_record(config: dict[str, Any], command: str, results: dict[str, Any
              f"- Selected on validation ({config['eval_episodes']} episodes, seed {config['eval_seed']}+i) at "
              f"{results.get('best_steps', evaluation.get('step', 0)):,} transitions, validation success "
              f"{100 * evaluation.get('success_rate', float('nan')):.1f}%.",
+             *_selection_lines(results),
              f"- Held-out test ({config['test_episodes']} episodes, seed {config['test_seed']}+i, the episodes of "
              "`python -m evaluate.compare`):"]
     for label, key in (("this checkpoint (best)", "test_best"), ("the run's last checkpoint", "test_latest")):
         if key in results:
             lines.append("  " + _test_line(label, results[key]))
     return "\n".join(lines) + "\n"
+
+
+def _selection_lines(results: dict[str, Any]) -> list[str]:
+    """The final re-selection (``toolkit/selection.py``), where the run had one."""
+    selection = results.get("selection")
+    if not selection:
+        return []
+    chosen = next(row for row in selection["candidates"] if row["checkpoint"] == selection["chosen"])
+    return [f"- Re-selected among {len(selection['candidates'])} checkpoints (the run's {selection['top']} "
+            f"best-validated, its best and its last) on {selection['episodes']} episodes of seed "
+            f"{selection['seed']}+i (`toolkit/selection.py`, not the held-out test): `{chosen['checkpoint']}` at "
+            f"{chosen['steps']:,} transitions, success {100 * chosen['selection_success']:.1f}% there."]
 
 
 def _parent_lines(config: dict[str, Any], results: dict[str, Any]) -> list[str]:

@@ -19,6 +19,9 @@ Evaluation (``toolkit/evaluation.py``) runs with the method's inference safety (
 - periodic *validation* every ``eval_every`` transitions on ``eval_episodes`` episodes of the stream
   ``eval_seed + i`` (default 20000 + i); the best validation success rate (ties: shorter time to goal,
   then higher mean return) becomes ``best/``;
+- with ``select_top: k > 0``, a final *re-selection* (``toolkit/selection.py``): the ``k`` best-validated
+  checkpoints (kept in ``candidates/``) and ``latest/`` are evaluated on ``select_episodes`` episodes of
+  ``select_seed + i`` (default 1,000 of 30000 + i) and the winner becomes ``best/``;
 - a final *test* of ``latest/`` and ``best/`` on ``test_episodes`` episodes of ``test_seed + i`` (default
   500 episodes of 10000 + i). Training scenarios come from the run seed's own generator, so neither stream
   is trained on.
@@ -36,6 +39,10 @@ evaluation flags may change it): networks, optimizer states, the step counter an
 restored. The replay buffer is restored only if it was saved (``algo.save_replay: true``); otherwise it
 refills with ``learning_starts`` transitions of the restored policy before updates resume. The environments
 restart on new scenarios, so a resumed run is reproducible but not bit-identical to an uninterrupted one.
+``--finish-only`` (with ``--resume``) trains no further: it re-runs the end of the run (re-selection with
+the configuration's ``select_*``, held-out test, ``results.json``), e.g. ``--resume --finish-only --set
+select_top=5`` on a run that finished without one; such a run has no ``candidates/``, so it chooses between
+``best/`` and ``latest/``.
 """
 
 from __future__ import annotations
@@ -46,6 +53,7 @@ import csv
 import json
 import math
 import shlex
+import shutil
 import signal
 import subprocess
 import sys
@@ -65,10 +73,14 @@ from toolkit.checkpoint import (CheckpointError, atomic_write_text, json_safe, l
 from toolkit.dataclass_io import DictConfig
 from toolkit.evaluation import EvaluationResult, evaluate
 from toolkit.methods import CONFIG_DIR, ConfigKey, method as method_row, trainable_methods
+from toolkit.selection import CANDIDATE_DIR, CandidatePool, candidate_name, checkpoint_score, choose
 
 RUN_KEYS: tuple[str, ...] = ("method", "algorithm", "train_safety", "eval_safety", "timesteps", "eval_every",
                              "eval_episodes", "eval_seed", "test_episodes", "test_seed", "checkpoint_every",
-                             "log_every", "world", "algo", "parent")
+                             "log_every", "select_top", "select_episodes", "select_seed", "world", "algo",
+                             "parent")
+# The final re-selection (toolkit/selection.py) where a configuration does not set it: off.
+SELECTION_DEFAULTS: dict[str, int] = {"select_top": 0, "select_episodes": 1000, "select_seed": 30000}
 CSV_FIELDS: tuple[str, ...] = ("step", "wall_time_s", "split", "checkpoint", "episodes", "success_rate",
                                "mean_time_to_goal", "collisions", "collision_episodes", "coverage_rate",
                                "mean_return", "eval_time_s")
@@ -107,6 +119,8 @@ def load_config(method: str, path: str | Path | None = None) -> dict[str, Any]:
                          f"{row.algorithm!r} (toolkit/methods.py)")
     data.setdefault("train_safety", row.train_safety)
     data.setdefault("eval_safety", row.eval_safety)
+    for key, value in SELECTION_DEFAULTS.items():
+        data.setdefault(key, value)
     data.setdefault("world", {})
     data.setdefault("algo", {})
     return data
@@ -258,6 +272,9 @@ def build_parser() -> argparse.ArgumentParser:
         "End the run early, as at its time limit (latest/, the held-out test, results.json), at the first "
         "validation whose success rate is at least RATE (in [0, 1]); a curriculum stage stops there "
         "(toolkit/curriculum.py). Default: no such stop."))
+    parser.add_argument("--finish-only", action="store_true", help=(
+        "With --resume: train no further, only re-run the end of the run (the re-selection of select_top, the "
+        "held-out test, results.json). Default: train on."))
     parser.add_argument("--no-progress", action="store_true", help="Hide the progress bar. Default: shown.")
     return parser
 
@@ -271,6 +288,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         parser.error(f"--time-limit must be a positive number of minutes, got {args.time_limit}")
     if args.stop_at_success is not None and not 0.0 <= args.stop_at_success <= 1.0:
         parser.error(f"--stop-at-success must be a success rate in [0, 1], got {args.stop_at_success}")
+    if args.finish_only and not args.resume:
+        parser.error("--finish-only re-runs the end of an existing run: it needs --resume --out DIR")
     return args
 
 
@@ -285,6 +304,8 @@ def resolve_config(args: argparse.Namespace) -> tuple[dict[str, Any], Path]:
         if not saved.is_file():
             raise SystemExit(f"--resume: {saved} does not exist (not a run folder)")
         config = _numbers(yaml.safe_load(saved.read_text()))
+        for key, value in SELECTION_DEFAULTS.items():  # runs saved before the re-selection existed
+            config.setdefault(key, value)
         for flag, key in (("robots", "robots"), ("obstacles", "obstacles"), ("dynamics", "dynamics")):
             value = getattr(args, flag)
             if value is not None and value != config["world"].get(key):
@@ -311,6 +332,10 @@ def resolve_config(args: argparse.Namespace) -> tuple[dict[str, Any], Path]:
     timesteps = config.get("timesteps")
     if not isinstance(timesteps, int) or isinstance(timesteps, bool) or timesteps < 1:
         raise SystemExit(f"timesteps: must be a positive number of environment transitions, got {timesteps!r}")
+    for key, least in (("select_top", 0), ("select_episodes", 1), ("select_seed", 0)):
+        value = config.get(key)
+        if not isinstance(value, int) or isinstance(value, bool) or value < least:
+            raise SystemExit(f"{key}: must be an integer >= {least}, got {value!r}")
     defaults = WorldConfig()
     try:
         key = ConfigKey.of({"robots": defaults.robots, "obstacles": defaults.obstacles, "dynamics": defaults.dynamics,
@@ -339,6 +364,7 @@ class Run:
         self.start = time.perf_counter()
         self.previous_wall = 0.0
         self.best: tuple[float, ...] | None = None
+        self.candidates = CandidatePool(int(config["select_top"]))
         self.last_eval: dict[str, Any] | None = None
         self.finish_requested = False  # set by SIGUSR1: end as if the time limit had passed
         self._last_log_steps, self._last_log_time = 0, time.perf_counter()
@@ -391,9 +417,12 @@ class Run:
                 "steps": t.steps, "updates": t.updates,
                 "evaluation": evaluation, "best_score": None if self.best is None else list(self.best)}
 
-    def save(self, name: str, evaluation: dict[str, Any] | None = None) -> None:
+    def save(self, name: str, evaluation: dict[str, Any] | None = None, training: bool = True) -> None:
+        """Checkpoint ``out/name`` (with the optimizer state unless ``training`` is False; the replay buffer
+        goes only into ``latest/``)."""
         t = self.trainer
-        save_checkpoint(self.out / name, t.model_state(), self.meta(evaluation), training=t.training_state(),
+        save_checkpoint(self.out / name, t.model_state(), self.meta(evaluation),
+                        training=t.training_state() if training else None,
                         replay=t.replay_state() if name == "latest" else None)
 
     def restore(self) -> None:
@@ -407,17 +436,32 @@ class Run:
         if score is None and (self.out / "best").is_dir():
             score = read_meta(self.out / "best").get("best_score")
         self.best = None if score is None else tuple(float(x) for x in score)
+        for folder in sorted((self.out / CANDIDATE_DIR).glob("step_*")):
+            try:
+                evaluation = read_meta(folder).get("evaluation")
+            except (CheckpointError, OSError, ValueError):
+                evaluation = None
+            if evaluation is None:  # a candidate cut mid-save: not a candidate
+                shutil.rmtree(folder, ignore_errors=True)
+                continue
+            for name in self.candidates.offer(folder.name, checkpoint_score(evaluation))[1]:
+                shutil.rmtree(self.out / CANDIDATE_DIR / name, ignore_errors=True)
 
     # evaluation
-    def evaluate(self, split: str, checkpoint: str = "current", policy: Any = None) -> EvaluationResult:
+    def evaluate(self, split: str, checkpoint: str = "current", policy: Any = None,
+                 step: int | None = None) -> EvaluationResult:
+        """Evaluate on the ``split``'s stream ("val", "select" or "test"), logged as a row of
+        ``evaluations.csv`` at ``step`` (default: the trainer's) and to TensorBoard."""
         from toolkit.learned import CallablePolicy
 
         c = self.config
-        episodes, seed = (c["eval_episodes"], c["eval_seed"]) if split == "val" else (c["test_episodes"], c["test_seed"])
+        episodes, seed = {"val": (c["eval_episodes"], c["eval_seed"]), "select": (c["select_episodes"], c["select_seed"]),
+                          "test": (c["test_episodes"], c["test_seed"])}[split]
         policy = policy or CallablePolicy(self.trainer.act, c["eval_safety"])
         result = evaluate(policy, self.eval_world, episodes=episodes, seed=seed, safety=c["eval_safety"])
         summary = result.summary()
-        row = {**{k: summary[k] for k in CSV_FIELDS if k in summary}, "step": self.trainer.steps,
+        step = self.trainer.steps if step is None else step
+        row = {**{k: summary[k] for k in CSV_FIELDS if k in summary}, "step": step,
                "wall_time_s": round(self.wall_time, 1), "split": split, "checkpoint": checkpoint,
                "eval_time_s": round(result.wall_time_s, 2)}
         path = self.out / "evaluations.csv"
@@ -427,13 +471,13 @@ class Run:
             if new:
                 writer.writeheader()
             writer.writerow(row)
-        prefix = "eval" if split == "val" else f"test_{checkpoint}"
+        prefix = "eval" if split == "val" else f"{split}_{checkpoint}"
         for key in ("success_rate", "mean_time_to_goal", "collisions", "coverage_rate", "mean_return"):
             value = summary[key]
             if not (isinstance(value, float) and math.isnan(value)):
-                self.writer.add_scalar(f"{prefix}/{key}", value, self.trainer.steps)
+                self.writer.add_scalar(f"{prefix}/{key}", value, step)
         self.writer.flush()
-        self.say(f"[{split} {checkpoint}] step {self.trainer.steps}: success {summary['success_rate']:.3f} "
+        self.say(f"[{split} {checkpoint}] step {step}: success {summary['success_rate']:.3f} "
                  f"time-to-goal {summary['mean_time_to_goal']:.2f} s collisions {summary['collisions']} "
                  f"coverage {summary['coverage_rate']:.3f} return {summary['mean_return']:.1f} "
                  f"({result.wall_time_s:.1f}s, wall {self.wall_time / 60:.1f} min)")
@@ -443,12 +487,50 @@ class Run:
         result = self.evaluate("val")
         summary = {"step": self.trainer.steps, **result.summary()}
         self.last_eval = summary
-        ttg = summary["mean_time_to_goal"]
-        # success rate first, then shorter time to goal, then (while nothing succeeds) higher return
-        score = (summary["success_rate"], -(ttg if not math.isnan(ttg) else 1e9), summary["mean_return"])
+        score = checkpoint_score(summary)
         if self.best is None or score > self.best:
             self.best = score
             self.save("best", summary)
+        name = candidate_name(self.trainer.steps)
+        joined, evicted = self.candidates.offer(name, score)
+        if joined:
+            self.save(f"{CANDIDATE_DIR}/{name}", summary, training=False)
+        for old in evicted:
+            shutil.rmtree(self.out / CANDIDATE_DIR / old, ignore_errors=True)
+
+    def reselect(self) -> dict[str, Any] | None:
+        """The final re-selection (``toolkit/selection.py``): the candidates, ``best/`` and ``latest/`` on the
+        selection stream; the winner is copied into ``best/``. Returns its record (None when ``select_top``
+        is 0 or nothing was validated)."""
+        from toolkit.policy import make_policy
+
+        c = self.config
+        if not c["select_top"] or not (self.out / "best").is_dir():
+            return None
+        folders = {"best": self.out / "best", "latest": self.out / "latest"}
+        folders.update((name, self.out / CANDIDATE_DIR / name) for name in sorted(self.candidates.members))
+        seen: dict[int, str] = {}  # steps -> first name: best/ is usually one of the candidates
+        rows: list[dict[str, Any]] = []
+        scores = {}
+        for name, folder in folders.items():
+            meta = read_meta(folder)
+            steps = int(meta["steps"])
+            if steps in seen:
+                continue
+            seen[steps] = name
+            summary = self.evaluate("select", name, policy=make_policy(self.method, checkpoint=folder),
+                                    step=steps).summary()
+            scores[name] = checkpoint_score(summary)
+            validation = meta.get("evaluation") or {}
+            rows.append({"checkpoint": name, "steps": steps, "validation_success": validation.get("success_rate"),
+                         "selection_success": summary["success_rate"],
+                         "selection_time_to_goal": summary["mean_time_to_goal"]})
+        chosen = choose(scores)
+        if chosen != "best":
+            _replace_checkpoint(folders[chosen], self.out / "best")
+        self.say(f"[select] {chosen} ({read_meta(self.out / 'best')['steps']} transitions) becomes best/")
+        return {"episodes": c["select_episodes"], "seed": c["select_seed"], "top": c["select_top"],
+                "chosen": chosen, "candidates": rows}
 
     def say(self, message: str) -> None:
         from tqdm import tqdm
@@ -541,6 +623,9 @@ class Run:
                                    "chain_wall_time_s": round(self.chain_wall_time, 1)}
         if c.get("parent"):
             results["parent"] = c["parent"]
+        selection = self.reselect()
+        if selection is not None:
+            results["selection"] = selection
         results["test_latest"] = self.evaluate("test", "latest").summary()
         if (self.out / "best").is_dir():
             best = make_policy(self.method, checkpoint=self.out / "best")
@@ -551,6 +636,23 @@ class Run:
 
     def close(self) -> None:
         self.writer.close()
+
+
+def _replace_checkpoint(source: Path, target: Path) -> None:
+    """Make ``target`` a copy of the checkpoint ``source`` (its model, optimizer state and meta, not a replay
+    buffer), swapped in by renames so a crash leaves either the old or the new checkpoint."""
+    staging = target.with_name(target.name + ".new")
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir()
+    for name in ("model.pt", "training.pt", "meta.json"):  # meta.json last, as save_checkpoint writes it
+        if (source / name).is_file():
+            shutil.copy2(source / name, staging / name)
+    old = target.with_name(target.name + ".old")
+    shutil.rmtree(old, ignore_errors=True)
+    if target.exists():
+        target.rename(old)
+    staging.rename(target)
+    shutil.rmtree(old, ignore_errors=True)
 
 
 def _next_multiple(steps: int, every: int) -> int:
@@ -589,7 +691,8 @@ def main(argv: list[str] | None = None) -> int:
             run.say(f"warm start from {run.config['parent']['checkpoint']} ({run.config['parent']['key']})")
         run.write_run_files(resumed=args.resume)
         try:
-            run.train(None if args.time_limit is None else args.time_limit * 60.0, args.stop_at_success)
+            if not args.finish_only:
+                run.train(None if args.time_limit is None else args.time_limit * 60.0, args.stop_at_success)
         except KeyboardInterrupt:
             try:
                 run.save("latest", run.last_eval)

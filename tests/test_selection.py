@@ -1,0 +1,106 @@
+"""The final checkpoint re-selection (toolkit/selection.py): the candidate pool, and a run that uses it."""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import math
+from pathlib import Path
+
+import pytest
+import torch
+
+from toolkit import train
+from toolkit.checkpoint import read_meta
+from toolkit.selection import CANDIDATE_DIR, CandidatePool, candidate_name, checkpoint_score, choose
+
+torch.set_num_threads(1)
+TINY = ["--num-envs", "8", "--eval-every", "160", "--eval-episodes", "4", "--no-progress",
+        "--set", "test_episodes=4", "--set", "world.episode_length=20", "--set", "checkpoint_every=160",
+        "--set", "hidden=16", "--set", "batch_size=32", "--set", "learning_starts=64"]
+
+
+def test_the_pool_keeps_the_best_scores_and_drops_the_rest() -> None:
+    pool = CandidatePool(2)
+    assert pool.offer("a", (0.5, -3.0, 0.0)) == (True, [])
+    assert pool.offer("b", (0.7, -3.0, 0.0)) == (True, [])
+    assert pool.offer("c", (0.5, -3.0, 0.0)) == (False, [])  # ties the worst member: the earlier one stays
+    assert pool.offer("d", (0.5, -2.0, 0.0)) == (True, ["a"])  # same success, shorter time to goal
+    assert pool.offer("e", (0.9, -5.0, -9.0)) == (True, ["d"])
+    assert set(pool.members) == {"b", "e"}
+    assert CandidatePool(0).offer("a", (1.0, 0.0, 0.0)) == (False, [])
+
+
+def test_scores_rank_success_then_time_then_return_and_choose_the_maximum() -> None:
+    failing = checkpoint_score({"success_rate": 0.0, "mean_time_to_goal": math.nan, "mean_return": -10.0})
+    slow = checkpoint_score({"success_rate": 0.8, "mean_time_to_goal": 6.0, "mean_return": -50.0})
+    fast = checkpoint_score({"success_rate": 0.8, "mean_time_to_goal": 5.0, "mean_return": -90.0})
+    assert failing < slow < fast
+    assert choose({"a": slow, "b": fast, "c": failing}) == "b"
+    assert choose({"a": fast, "b": fast}) == "a"
+    assert candidate_name(160) < candidate_name(1_000_000)  # names sort by step
+    with pytest.raises(ValueError, match="no candidate"):
+        choose({})
+
+
+def _rows(out: Path) -> list[dict[str, str]]:
+    with open(out / "evaluations.csv") as handle:
+        return list(csv.DictReader(handle))
+
+
+def _score(row: dict[str, str]) -> tuple[float, float, float]:
+    return checkpoint_score({k: float(row[k]) if row[k] else math.nan
+                             for k in ("success_rate", "mean_time_to_goal", "mean_return")})
+
+
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@pytest.mark.slow
+def test_a_run_keeps_its_top_validated_candidates_and_ships_the_winner_of_the_fresh_stream(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    assert train.main(["marl-rvo", "--timesteps", "960", "--out", str(out), *TINY, "--set", "select_top=2",
+                       "--set", "select_episodes=6", "--seed", "2"]) == 0
+    rows = _rows(out)
+    validations = [r for r in rows if r["split"] == "val"]
+    assert len(validations) == 6
+    top = sorted(validations, key=lambda r: (_score(r), -int(r["step"])), reverse=True)[:2]
+    kept = sorted(p.name for p in (out / CANDIDATE_DIR).iterdir())
+    assert kept == sorted(candidate_name(int(r["step"])) for r in top)
+    selections = [r for r in rows if r["split"] == "select"]
+    assert all(int(r["episodes"]) == 6 for r in selections)
+    # best/ (always a candidate), the other candidate and latest/; each checkpoint once
+    expected = {int(r["step"]) for r in top} | {read_meta(out / "latest")["steps"]}
+    assert sorted(int(r["step"]) for r in selections) == sorted(expected)
+    results = json.loads((out / "results.json").read_text())
+    chosen = results["selection"]["chosen"]
+    winner = max(selections, key=_score)
+    assert winner["checkpoint"] == chosen
+    source = {"best": None, "latest": out / "latest"}.get(chosen, out / CANDIDATE_DIR / chosen)
+    if source is not None:  # the validation-best lost: best/ is now the winner's copy
+        assert _digest(out / "best" / "model.pt") == _digest(source / "model.pt")
+    assert read_meta(out / "best")["steps"] == int(winner["step"]) == results["best_steps"]
+    assert rows[-1]["split"] == "test" and rows[-1]["checkpoint"] == "best"  # tested after the choice
+
+
+@pytest.mark.slow
+def test_finish_only_reselects_a_finished_run_without_training_it_further(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "run"
+    assert train.main(["marl-rvo", "--timesteps", "480", "--out", str(out), *TINY]) == 0
+    steps = read_meta(out / "latest")["steps"]
+    assert "selection" not in json.loads((out / "results.json").read_text())
+    assert train.main(["marl-rvo", "--out", str(out), "--resume", "--finish-only", "--set", "select_top=3",
+                       "--set", "select_episodes=5", "--no-progress"]) == 0
+    assert read_meta(out / "latest")["steps"] == steps  # no further training
+    results = json.loads((out / "results.json").read_text())
+    selections = [r for r in _rows(out) if r["split"] == "select"]
+    assert {r["checkpoint"] for r in selections} <= {"best", "latest"} and selections
+    assert results["selection"]["chosen"] == max(selections, key=_score)["checkpoint"]
+    assert not (out / CANDIDATE_DIR).exists()  # that run kept none: best/ against latest/
+    with pytest.raises(SystemExit):
+        train.main(["marl-rvo", "--out", str(out), "--finish-only", "--no-progress"])
+    assert "needs --resume" in capsys.readouterr().err
+    with pytest.raises(SystemExit, match="select_top"):
+        train.main(["marl-rvo", "--out", str(out), "--resume", "--finish-only", "--set", "select_top=-1"])
