@@ -612,18 +612,19 @@ class Run:
         return not state["limited"]
 
     def finish(self) -> dict[str, Any]:
-        """Final checkpoint, test of latest and best, ``results.json``."""
+        """Final checkpoint, re-selection (``select_top``), test of latest and best, ``results.json``; the
+        wall time it reports includes the re-selection."""
         from toolkit.policy import make_policy
 
         c = self.config
         if c["eval_every"] and (self.last_eval is None or self.last_eval.get("step") != self.trainer.steps):
             self.validate()
         self.save("latest", self.last_eval)
+        selection = self.reselect()  # part of what the run costs: inside its wall time, unlike the test
         results: dict[str, Any] = {"steps": self.trainer.steps, "wall_time_s": round(self.wall_time, 1),
                                    "chain_wall_time_s": round(self.chain_wall_time, 1)}
         if c.get("parent"):
             results["parent"] = c["parent"]
-        selection = self.reselect()
         if selection is not None:
             results["selection"] = selection
         results["test_latest"] = self.evaluate("test", "latest").summary()
