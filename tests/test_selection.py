@@ -104,3 +104,6 @@ def test_finish_only_reselects_a_finished_run_without_training_it_further(tmp_pa
     assert "needs --resume" in capsys.readouterr().err
     with pytest.raises(SystemExit, match="select_top"):
         train.main(["marl-rvo", "--out", str(out), "--resume", "--finish-only", "--set", "select_top=-1"])
+    with pytest.raises(SystemExit, match="overlap the held-out test"):
+        train.main(["marl-rvo", "--out", str(out), "--resume", "--finish-only", "--set", "select_top=2",
+                    "--set", "select_seed=9999"])  # 9999..10003 (5 episodes) meets the test's 10000..10003

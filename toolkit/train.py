@@ -336,6 +336,11 @@ def resolve_config(args: argparse.Namespace) -> tuple[dict[str, Any], Path]:
         value = config.get(key)
         if not isinstance(value, int) or isinstance(value, bool) or value < least:
             raise SystemExit(f"{key}: must be an integer >= {least}, got {value!r}")
+    if config["select_top"] and _overlap((config["select_seed"], config["select_episodes"]),
+                                         (config.get("test_seed", 0), config.get("test_episodes", 0))):
+        raise SystemExit(f"select_seed: the selection episodes {config['select_seed']}+i (i < "
+                         f"{config['select_episodes']}) overlap the held-out test's {config.get('test_seed')}+i "
+                         f"(i < {config.get('test_episodes')}); the test must not take part in the choice")
     defaults = WorldConfig()
     try:
         key = ConfigKey.of({"robots": defaults.robots, "obstacles": defaults.obstacles, "dynamics": defaults.dynamics,
@@ -444,7 +449,10 @@ class Run:
             if evaluation is None:  # a candidate cut mid-save: not a candidate
                 shutil.rmtree(folder, ignore_errors=True)
                 continue
-            for name in self.candidates.offer(folder.name, checkpoint_score(evaluation))[1]:
+            joined, evicted = self.candidates.offer(folder.name, checkpoint_score(evaluation))
+            if self.candidates.capacity and not joined:  # a smaller select_top than before: kept no longer
+                evicted.append(folder.name)
+            for name in evicted:
                 shutil.rmtree(self.out / CANDIDATE_DIR / name, ignore_errors=True)
 
     # evaluation
@@ -637,6 +645,11 @@ class Run:
 
     def close(self) -> None:
         self.writer.close()
+
+
+def _overlap(a: tuple[int, int], b: tuple[int, int]) -> bool:
+    """Whether the seed ranges ``start + i`` (``i < count``) of ``a = (start, count)`` and ``b`` share a seed."""
+    return a[0] < b[0] + b[1] and b[0] < a[0] + a[1]
 
 
 def _replace_checkpoint(source: Path, target: Path) -> None:
