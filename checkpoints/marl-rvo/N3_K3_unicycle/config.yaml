@@ -2,7 +2,7 @@ method: marl-rvo
 algorithm: maddpg
 train_safety: sigmoid
 eval_safety: min
-timesteps: 15000000
+timesteps: 30000000
 eval_every: 250000
 eval_episodes: 200
 eval_seed: 20000
@@ -29,6 +29,8 @@ algo:
   heads: 4
   actor_lr: 0.001
   critic_lr: 0.001
+  lr_final: 0.1
+  lr_decay_start: 0.5
   tau: 0.01
   grad_clip: 0.5
   actor_reg: 0.3
@@ -38,7 +40,7 @@ algo:
   shaping_precision: 1.0
   noise_start: 0.1
   noise_end: 0.05
-  exploration_fraction: 0.13333333333333333
+  exploration_fraction: 0.06666666666666667
   learning_starts: 25600
   train_every: 1
   updates_per_step: 1
@@ -49,5 +51,6 @@ algo:
   critic: team
   n_step: 3
   heading_range: 0.1
-  lr_final: 0.1
-  lr_decay_start: 0.5
+select_top: 5
+select_episodes: 1000
+select_seed: 30000
