@@ -497,7 +497,7 @@ def test_team_critic_refuses_per_robot_rewards_and_unknown_critics() -> None:
 # --- recipes through the training CLI ------------------------------------------------------------------
 SET_NETWORK = ["--set", "network=set"]  # the size-agnostic networks (the YAML default is the MLP)
 TINY_CLI = ["--num-envs", "8", "--eval-every", "160", "--eval-episodes", "2", "--no-progress", "--timesteps", "320",
-            "--set", "test_episodes=2", "--set", "world.episode_length=20", "--set", "checkpoint_every=160",
+            "--set", "test_episodes=2", "--set", "select_episodes=2", "--set", "world.episode_length=20", "--set", "checkpoint_every=160",
             "--set", "hidden=16", "--set", "batch_size=32", "--set", "learning_starts=64", "--set", "buffer_size=1000"]
 
 

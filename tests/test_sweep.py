@@ -256,7 +256,7 @@ def test_local_backend_and_ray_give_the_same_trial_folders(local_smoke: Path, ra
 
 LONG = """
 defaults: {threads: 1, num_envs: 8, eval_episodes: 4, eval_every: 400,
-           set: {test_episodes: 4, world.episode_length: 20, checkpoint_every: 400, algo.hidden: 16,
+           set: {test_episodes: 4, select_episodes: 4, world.episode_length: 20, checkpoint_every: 400, algo.hidden: 16,
                  algo.batch_size: 32, algo.learning_starts: 64, algo.buffer_size: 10000, algo.save_replay: true}}
 grids:
   - {methods: marl-rvo, robots: 3, obstacles: 3, dynamics: holonomic, seeds: 0, timesteps: 4000}

@@ -24,7 +24,8 @@ torch.set_num_threads(1)
 ROOT = Path(__file__).resolve().parents[1]
 # Tiny settings: 20-step episodes, 8 envs, small networks and batches, a few evaluation episodes.
 TINY = ["--num-envs", "8", "--eval-every", "160", "--eval-episodes", "4", "--no-progress",
-        "--set", "test_episodes=4", "--set", "world.episode_length=20", "--set", "checkpoint_every=160"]
+        "--set", "test_episodes=4", "--set", "select_episodes=4", "--set", "world.episode_length=20",
+        "--set", "checkpoint_every=160"]
 MADDPG_TINY = TINY + ["--set", "hidden=16", "--set", "batch_size=32", "--set", "learning_starts=64"]
 CPPO_TINY = TINY + ["--set", "n_steps=16", "--set", "batch_size=64", "--set", "n_epochs=1", "--set", "net_arch=[16, 16]"]
 
@@ -55,7 +56,9 @@ def test_short_training_run_writes_a_checkpoint_that_loads_and_acts(method: str,
         assert (out / name).is_file(), name
     assert list((out / "tb").iterdir()), "no TensorBoard event files"
     rows = evaluations(out)
-    assert [r["split"] for r in rows] == ["val", "val", "test", "test"]
+    # MADDPG's YAML re-selects (select_top 5): both validated checkpoints (latest/ is the second) on the third stream
+    selection = [] if method == "cppo" else ["select", "select"]
+    assert [r["split"] for r in rows] == ["val", "val", *selection, "test", "test"]
     assert all(0.0 <= float(r["success_rate"]) <= 1.0 for r in rows)
     meta = json.loads((out / "latest" / "meta.json").read_text())
     assert meta["method"] == method and meta["steps"] == steps and meta["world"]["robots"] == 3
@@ -508,8 +511,9 @@ def test_curriculum_stops_a_stage_at_its_threshold_and_warm_starts_the_next(tmp_
     from toolkit import curriculum
 
     out = tmp_path / "chain"
-    tiny = [item for pair in zip(["--set"] * 6, ["eval_every=160", "eval_episodes=4", "test_episodes=4",
-                                                 "world.episode_length=20", "checkpoint_every=160", "algo.num_envs=8"])
+    tiny = [item for pair in zip(["--set"] * 7, ["eval_every=160", "eval_episodes=4", "test_episodes=4",
+                                                 "select_episodes=4", "world.episode_length=20", "checkpoint_every=160",
+                                                 "algo.num_envs=8"])
             for item in pair]
     assert curriculum.main(["marl-rvo", "--stage", "1:0:0.0", "--stage", "2:0", "--budget", "30", "--timesteps", "320",
                             "--out", str(out), *tiny, "--set", "hidden=16", "--set", "batch_size=32",
@@ -521,7 +525,7 @@ def test_curriculum_stops_a_stage_at_its_threshold_and_warm_starts_the_next(tmp_
     first, second = out / "stage0_N1_K0", out / "stage1_N2_K0"
     results = json.loads((first / "results.json").read_text())
     assert results["steps"] == 160 and record[0]["stopped_at_threshold"]  # the first validation, not 320
-    assert [r["split"] for r in evaluations(first)] == ["val", "test", "test"]
+    assert [r["split"] for r in evaluations(first)] == ["val", "select", "test", "test"]  # best/ = latest/
     child = load_checkpoint(second / "latest").meta
     assert child["steps"] == 320 and child["world"]["robots"] == 2 and child["algo"]["shaping_precision"] == 3.0
     assert load_checkpoint(first / "latest").meta["algo"]["shaping_precision"] != 3.0  # stage-set: stage 1 only

@@ -61,7 +61,8 @@ def training_record(config: dict[str, Any], command: str, results: dict[str, Any
              f"- Training safety `{config['train_safety']}`, evaluation safety `{config['eval_safety']}`. Full "
              "configuration: `config.yaml` next to this file.",
              *_parent_lines(config, results),
-             f"- Selected on validation ({config['eval_episodes']} episodes, seed {config['eval_seed']}+i) at "
+             f"- {'Validated' if results.get('selection') else 'Selected on validation'} "
+             f"({config['eval_episodes']} episodes, seed {config['eval_seed']}+i) at "
              f"{results.get('best_steps', evaluation.get('step', 0)):,} transitions, validation success "
              f"{100 * evaluation.get('success_rate', float('nan')):.1f}%.",
              *_selection_lines(results),

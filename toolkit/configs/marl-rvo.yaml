@@ -13,6 +13,9 @@ eval_seed: 20000            # validation stream: episode i uses seed 20000 + i
 test_episodes: 500          # final held-out test of the latest and best checkpoints
 test_seed: 10000            # test stream (the EVAL_SEED of toolkit/evaluation.py)
 checkpoint_every: 250000    # latest/ checkpoint period, env transitions
+select_top: 5               # final re-selection: the 5 best-validated checkpoints and latest/ on a third stream
+select_episodes: 1000       # episodes of that stream (toolkit/selection.py; docs/TUNING.md, session 22)
+select_seed: 30000          # its episode i uses seed 30000 + i
 log_every: 20000            # TensorBoard logging period, env transitions
 world:                      # WorldConfig fields on top of the defaults (robots/obstacles/dynamics from the CLI)
   robots: 3                 # N

@@ -11,6 +11,7 @@ defaults:
   eval_episodes: 4
   set:
     test_episodes: 4
+    select_episodes: 4
     world.episode_length: 20
 methods:
   marl-rvo:

@@ -47,7 +47,10 @@ algo:
   num_envs: 64
   save_replay: false
   torch_threads: 1
-  seed: 0
+  seed: 1
   critic: team
   n_step: 3
   heading_range: 0.1
+select_top: 5
+select_episodes: 1000
+select_seed: 30000

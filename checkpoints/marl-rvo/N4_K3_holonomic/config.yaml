@@ -2,7 +2,7 @@ method: marl-rvo
 algorithm: maddpg
 train_safety: sigmoid
 eval_safety: min
-timesteps: 40000000
+timesteps: 30000000
 eval_every: 250000
 eval_episodes: 200
 eval_seed: 20000
@@ -29,6 +29,8 @@ algo:
   heads: 4
   actor_lr: 0.001
   critic_lr: 0.001
+  lr_final: 0.1
+  lr_decay_start: 0.5
   tau: 0.01
   grad_clip: 0.5
   actor_reg: 0.3
@@ -38,23 +40,26 @@ algo:
   shaping_precision: 3.0
   noise_start: 0.3
   noise_end: 0.15
-  exploration_fraction: 0.1
+  exploration_fraction: 0.06666666666666667
   learning_starts: 25600
   train_every: 1
   updates_per_step: 1
   num_envs: 64
   save_replay: false
   torch_threads: 1
-  seed: 0
+  seed: 1
   critic: team
   n_step: 3
+select_top: 5
+select_episodes: 1000
+select_seed: 30000
 parent:
-  checkpoint: runs/s13chainN4_st0_N3K3/best
+  checkpoint: runs/s22_chainN4_s1/stage0_N3_K3/best
   method: marl-rvo
   key: N3_K3_holonomic
-  steps: 4250048
-  wall_time_s: 418.388
-  chain_wall_time_s: 418.388
+  steps: 5000000
+  wall_time_s: 460.482
+  chain_wall_time_s: 460.482
   files:
-    model.pt: d3e3484752f542317cacae8f40bc98f6805c4cdd48042a71777ac8bf5056f4e5
-    training.pt: 58c77ed39b5be31398cd69602866dd9d8208c9dde81c45129a83fa5737b64299
+    model.pt: 6c51abfd99302d286b073bc3f60179d4f4db203e18d4d2137a972255e593d172
+    training.pt: d42596f25f33ab9cd2a2fa7819048958525b7caf99a188439863fdcb03ba40ae
