@@ -17,7 +17,8 @@ from toolkit.selection import CANDIDATE_DIR, CandidatePool, candidate_name, chec
 
 torch.set_num_threads(1)
 TINY = ["--num-envs", "8", "--eval-every", "160", "--eval-episodes", "4", "--no-progress",
-        "--set", "test_episodes=4", "--set", "world.episode_length=20", "--set", "checkpoint_every=160",
+        "--set", "test_episodes=4", "--set", "select_episodes=4", "--set", "world.episode_length=20",
+        "--set", "checkpoint_every=160",
         "--set", "hidden=16", "--set", "batch_size=32", "--set", "learning_starts=64"]
 
 
@@ -37,6 +38,8 @@ def test_scores_rank_success_then_time_then_return_and_choose_the_maximum() -> N
     slow = checkpoint_score({"success_rate": 0.8, "mean_time_to_goal": 6.0, "mean_return": -50.0})
     fast = checkpoint_score({"success_rate": 0.8, "mean_time_to_goal": 5.0, "mean_return": -90.0})
     assert failing < slow < fast
+    stored = checkpoint_score({"success_rate": 0.0, "mean_time_to_goal": None, "mean_return": -10.0})
+    assert stored == failing  # a checkpoint's meta.json keeps NaN as null
     assert choose({"a": slow, "b": fast, "c": failing}) == "b"
     assert choose({"a": fast, "b": fast}) == "a"
     assert candidate_name(160) < candidate_name(1_000_000)  # names sort by step
@@ -88,7 +91,7 @@ def test_a_run_keeps_its_top_validated_candidates_and_ships_the_winner_of_the_fr
 @pytest.mark.slow
 def test_finish_only_reselects_a_finished_run_without_training_it_further(tmp_path: Path, capsys) -> None:
     out = tmp_path / "run"
-    assert train.main(["marl-rvo", "--timesteps", "480", "--out", str(out), *TINY]) == 0
+    assert train.main(["marl-rvo", "--timesteps", "480", "--out", str(out), *TINY, "--set", "select_top=0"]) == 0
     steps = read_meta(out / "latest")["steps"]
     assert "selection" not in json.loads((out / "results.json").read_text())
     assert train.main(["marl-rvo", "--out", str(out), "--resume", "--finish-only", "--set", "select_top=3",

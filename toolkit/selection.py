@@ -23,8 +23,10 @@ CANDIDATE_DIR = "candidates"
 
 def checkpoint_score(summary: dict[str, Any]) -> Score:
     """Order of checkpoints: success rate first, then shorter mean time to goal (s), then (while nothing
-    succeeds) higher mean return; larger is better."""
-    ttg = float(summary["mean_time_to_goal"])
+    succeeds) higher mean return; larger is better. A missing time (NaN, or None as a checkpoint's JSON
+    stores NaN) ranks last."""
+    ttg = summary["mean_time_to_goal"]
+    ttg = math.nan if ttg is None else float(ttg)
     return (float(summary["success_rate"]), -(ttg if not math.isnan(ttg) else 1e9), float(summary["mean_return"]))
 
 
