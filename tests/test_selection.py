@@ -85,7 +85,8 @@ def test_a_run_keeps_its_top_validated_candidates_and_ships_the_winner_of_the_fr
     if source is not None:  # the validation-best lost: best/ is now the winner's copy
         assert _digest(out / "best" / "model.pt") == _digest(source / "model.pt")
     assert read_meta(out / "best")["steps"] == int(winner["step"]) == results["best_steps"]
-    assert rows[-1]["split"] == "test" and rows[-1]["checkpoint"] == "best"  # tested after the choice
+    # tested after the choice, logged at the chosen checkpoint's step
+    assert rows[-1]["split"] == "test" and rows[-1]["checkpoint"] == "best" and int(rows[-1]["step"]) == int(winner["step"])
 
 
 @pytest.mark.slow

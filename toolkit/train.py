@@ -638,8 +638,8 @@ class Run:
         results["test_latest"] = self.evaluate("test", "latest").summary()
         if (self.out / "best").is_dir():
             best = make_policy(self.method, checkpoint=self.out / "best")
-            results["test_best"] = self.evaluate("test", "best", policy=best).summary()
             results["best_steps"] = read_meta(self.out / "best")["steps"]
+            results["test_best"] = self.evaluate("test", "best", policy=best, step=results["best_steps"]).summary()
         atomic_write_text(self.out / "results.json", json.dumps(json_safe(results), indent=2, allow_nan=False) + "\n")
         return results
 
