@@ -81,9 +81,9 @@ def test_a_run_keeps_its_top_validated_candidates_and_ships_the_winner_of_the_fr
     chosen = results["selection"]["chosen"]
     winner = max(selections, key=_score)
     assert winner["checkpoint"] == chosen
-    source = {"best": None, "latest": out / "latest"}.get(chosen, out / CANDIDATE_DIR / chosen)
-    if source is not None:  # the validation-best lost: best/ is now the winner's copy
-        assert _digest(out / "best" / "model.pt") == _digest(source / "model.pt")
+    # best/ holds the winner's networks (a validation-best winner is also the candidate of its step)
+    source = out / "latest" if chosen == "latest" else out / CANDIDATE_DIR / candidate_name(int(winner["step"]))
+    assert _digest(out / "best" / "model.pt") == _digest(source / "model.pt")
     assert read_meta(out / "best")["steps"] == int(winner["step"]) == results["best_steps"]
     # tested after the choice, logged at the chosen checkpoint's step
     assert rows[-1]["split"] == "test" and rows[-1]["checkpoint"] == "best" and int(rows[-1]["step"]) == int(winner["step"])

@@ -80,7 +80,8 @@ def _selection_lines(results: dict[str, Any]) -> list[str]:
     if not selection:
         return []
     chosen = next(row for row in selection["candidates"] if row["checkpoint"] == selection["chosen"])
-    return [f"- Re-selected among {len(selection['candidates'])} distinct checkpoint{'s' * (len(selection['candidates']) != 1)} (`best/`, `latest/` and the "
+    count = len(selection["candidates"])
+    return [f"- Re-selected among {count} distinct checkpoint{'s' * (count != 1)} (`best/`, `latest/` and the "
             f"candidates the run kept, `select_top` {selection['top']}) on {selection['episodes']} episodes of seed "
             f"{selection['seed']}+i (`toolkit/selection.py`, not the held-out test): `{chosen['checkpoint']}` at "
             f"{chosen['steps']:,} transitions, success {100 * chosen['selection_success']:.1f}% there."]

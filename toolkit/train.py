@@ -119,8 +119,6 @@ def load_config(method: str, path: str | Path | None = None) -> dict[str, Any]:
                          f"{row.algorithm!r} (toolkit/methods.py)")
     data.setdefault("train_safety", row.train_safety)
     data.setdefault("eval_safety", row.eval_safety)
-    for key, value in SELECTION_DEFAULTS.items():
-        data.setdefault(key, value)
     data.setdefault("world", {})
     data.setdefault("algo", {})
     return data
@@ -304,8 +302,6 @@ def resolve_config(args: argparse.Namespace) -> tuple[dict[str, Any], Path]:
         if not saved.is_file():
             raise SystemExit(f"--resume: {saved} does not exist (not a run folder)")
         config = _numbers(yaml.safe_load(saved.read_text()))
-        for key, value in SELECTION_DEFAULTS.items():  # runs saved before the re-selection existed
-            config.setdefault(key, value)
         for flag, key in (("robots", "robots"), ("obstacles", "obstacles"), ("dynamics", "dynamics")):
             value = getattr(args, flag)
             if value is not None and value != config["world"].get(key):
@@ -324,6 +320,8 @@ def resolve_config(args: argparse.Namespace) -> tuple[dict[str, Any], Path]:
             config["algo"]["num_envs"] = args.num_envs
     if config.get("method") != args.method:
         raise SystemExit(f"run is for method {config.get('method')!r}, not {args.method!r}")
+    for key, value in SELECTION_DEFAULTS.items():  # a YAML without them, or a run saved before they existed
+        config.setdefault(key, value)
     for flag, key in (("timesteps", "timesteps"), ("eval_every", "eval_every"), ("eval_episodes", "eval_episodes")):
         if getattr(args, flag) is not None:
             config[key] = getattr(args, flag)
@@ -449,11 +447,7 @@ class Run:
             if evaluation is None:  # a candidate cut mid-save: not a candidate
                 shutil.rmtree(folder, ignore_errors=True)
                 continue
-            joined, evicted = self.candidates.offer(folder.name, checkpoint_score(evaluation))
-            if self.candidates.capacity and not joined:  # a smaller select_top than before: kept no longer
-                evicted.append(folder.name)
-            for name in evicted:
-                shutil.rmtree(self.out / CANDIDATE_DIR / name, ignore_errors=True)
+            self.offer_candidate(folder.name, checkpoint_score(evaluation))
 
     # evaluation
     def evaluate(self, split: str, checkpoint: str = "current", policy: Any = None,
@@ -499,10 +493,17 @@ class Run:
         if self.best is None or score > self.best:
             self.best = score
             self.save("best", summary)
-        name = candidate_name(self.trainer.steps)
+        self.offer_candidate(candidate_name(self.trainer.steps), score, summary)
+
+    def offer_candidate(self, name: str, score: tuple[float, ...], summary: dict[str, Any] | None = None) -> None:
+        """Offer ``candidates/name`` to the pool: with ``summary`` (a validation of the current networks) it is
+        saved if it joins; the folders it pushes out are deleted, and so is ``name``'s own if the pool
+        (``select_top`` > 0) does not take it (a resumed run with a smaller ``select_top``)."""
         joined, evicted = self.candidates.offer(name, score)
-        if joined:
+        if joined and summary is not None:
             self.save(f"{CANDIDATE_DIR}/{name}", summary, training=False)
+        if self.candidates.capacity and not joined:
+            evicted.append(name)
         for old in evicted:
             shutil.rmtree(self.out / CANDIDATE_DIR / old, ignore_errors=True)
 
@@ -517,7 +518,7 @@ class Run:
             return None
         folders = {"best": self.out / "best", "latest": self.out / "latest"}
         folders.update((name, self.out / CANDIDATE_DIR / name) for name in sorted(self.candidates.members))
-        seen: dict[int, str] = {}  # steps -> first name: best/ is usually one of the candidates
+        seen: set[int] = set()  # steps already evaluated: best/ is usually one of the candidates
         rows: list[dict[str, Any]] = []
         scores = {}
         for name, folder in folders.items():
@@ -525,7 +526,7 @@ class Run:
             steps = int(meta["steps"])
             if steps in seen:
                 continue
-            seen[steps] = name
+            seen.add(steps)
             summary = self.evaluate("select", name, policy=make_policy(self.method, checkpoint=folder),
                                     step=steps).summary()
             scores[name] = checkpoint_score(summary)
