@@ -6,10 +6,13 @@ test episodes), the run's ``config.yaml``, ``results.json`` (its held-out test o
 and a ``TRAINING.md`` written from those files: command, seed, wall time, transitions, selection and test.
 `versions.json` (machine and package versions) too. The optimizer state (``training.pt``) stays in the run folder.
 
-Shipping over an existing checkpoint compares the two held-out test results (``results.json``: ``test_best``,
-the same ``test_episodes`` episodes of ``test_seed + i`` for both): a higher success rate wins, then fewer
-collisions, then a shorter mean time to goal. A worse run is refused unless ``--force``; whatever is replaced
-is named on the terminal.
+Shipping over an existing checkpoint compares the two runs on the stream that chose their checkpoints, not on
+the held-out test: where both ``results.json`` carry a final re-selection (``"selection"``,
+``toolkit/selection.py``) on the same episodes (``select_seed + i``, ``select_episodes``), the chosen
+checkpoints' success there wins, then the shorter mean time to goal there. Older records without one fall back
+to the held-out tests (``test_best``, the same ``test_episodes`` episodes of ``test_seed + i`` for both): a
+higher success rate, then fewer collisions, then a shorter mean time to goal. A worse run is refused unless
+``--force``; whatever is replaced is named on the terminal.
 """
 
 from __future__ import annotations
@@ -118,6 +121,35 @@ def test_score(test: dict[str, Any]) -> tuple[float, float, float]:
     return float(test["success_rate"]), -float(test["collisions"]), -ttg
 
 
+def stream_result(results: dict[str, Any]) -> dict[str, Any] | None:
+    """The chosen checkpoint's result on the run's re-selection stream (None: the run had no re-selection):
+    ``seed``, ``episodes``, ``success_rate``, ``mean_time_to_goal`` (s, None where nothing succeeded)."""
+    selection = results.get("selection")
+    if not selection:
+        return None
+    chosen = next((row for row in selection.get("candidates", []) if row.get("checkpoint") == selection.get("chosen")),
+                  None)
+    if chosen is None:
+        raise ShipError(f"results.json: the re-selection's chosen checkpoint {selection.get('chosen')!r} is not "
+                        "among its candidates")
+    return {"seed": selection["seed"], "episodes": selection["episodes"],
+            "success_rate": chosen["selection_success"], "mean_time_to_goal": chosen.get("selection_time_to_goal")}
+
+
+def stream_score(stream: dict[str, Any]) -> tuple[float, float]:
+    """Order of re-selection results: higher success rate, then shorter time to goal (a missing one last)."""
+    ttg = stream.get("mean_time_to_goal")
+    ttg = math.inf if ttg is None or (isinstance(ttg, float) and math.isnan(ttg)) else float(ttg)
+    return float(stream["success_rate"]), -ttg
+
+
+def describe_stream(stream: dict[str, Any]) -> str:
+    ttg = stream.get("mean_time_to_goal")
+    ttg_text = "n/a" if ttg is None or ttg != ttg else f"{ttg:.2f} s"
+    return (f"success {100 * stream['success_rate']:.1f}% on the re-selection stream ({stream['episodes']} episodes "
+            f"of seed {stream['seed']} + i), time to goal {ttg_text}")
+
+
 def describe_test(test: dict[str, Any]) -> str:
     ttg = test.get("mean_time_to_goal")
     ttg_text = "n/a" if ttg is None or ttg != ttg else f"{ttg:.2f} s"
@@ -125,8 +157,9 @@ def describe_test(test: dict[str, Any]) -> str:
             f"time to goal {ttg_text}")
 
 
-def _replacement(run: Path, config: dict[str, Any], test: dict[str, Any], dest: Path, force: bool) -> str | None:
+def _replacement(run: Path, config: dict[str, Any], results: dict[str, Any], dest: Path, force: bool) -> str | None:
     """What shipping ``run`` to ``dest`` replaces (None: nothing); ``ShipError`` if it is worse and not ``force``."""
+    test = held_out_test(results, run / "results.json")
     if not (dest / "meta.json").is_file():
         return None
     old_path = dest / "results.json"
@@ -135,7 +168,8 @@ def _replacement(run: Path, config: dict[str, Any], test: dict[str, Any], dest: 
             raise ShipError(f"{dest} holds a checkpoint without results.json, so the two cannot be compared; "
                             "use --force to replace it anyway")
         return f"{dest} (no recorded test)"
-    old_test = held_out_test(json.loads(old_path.read_text()), old_path)
+    old_results = json.loads(old_path.read_text())
+    old_test = held_out_test(old_results, old_path)
     old_config = yaml.safe_load((dest / "config.yaml").read_text()) if (dest / "config.yaml").is_file() else {}
     episodes = [(c.get("test_seed"), t.get("episodes")) for c, t in ((old_config, old_test), (config, test))]
     try:
@@ -144,6 +178,14 @@ def _replacement(run: Path, config: dict[str, Any], test: dict[str, Any], dest: 
         command = "not recorded"
     replaced = f"{dest} ({describe_test(old_test)}; trained by `{command}`)"
     if force:
+        return replaced
+    old_stream, new_stream = stream_result(old_results), stream_result(results)
+    if old_stream and new_stream and (old_stream["seed"], old_stream["episodes"]) == (new_stream["seed"],
+                                                                                      new_stream["episodes"]):
+        if stream_score(new_stream) < stream_score(old_stream):
+            raise ShipError(f"{run} is worse than the checkpoint shipped in {dest}: shipped "
+                            f"{describe_stream(old_stream)}; this run {describe_stream(new_stream)}; use --force "
+                            "to replace it anyway")
         return replaced
     if episodes[0] != episodes[1]:
         raise ShipError(f"{dest}: the shipped checkpoint was tested on {episodes[0][1]} episodes of seed "
@@ -158,8 +200,8 @@ def _replacement(run: Path, config: dict[str, Any], test: dict[str, Any], dest: 
 def ship(run: Path, dest: Path | None = None, force: bool = False, say: Callable[[str], None] = print) -> Path:
     """Copy ``run``'s best checkpoint and records to ``dest`` (default: where ``evaluate.compare`` looks).
 
-    Refuses (``ShipError``) to replace a checkpoint with a better held-out test unless ``force``; ``say`` is told
-    what was replaced.
+    Refuses (``ShipError``) to replace a better checkpoint (module docstring: the re-selection stream where both
+    runs have one, else the held-out test) unless ``force``; ``say`` is told what was replaced.
     """
     config = yaml.safe_load(_read(run / "config.yaml"))
     results = json.loads(_read(run / "results.json"))
@@ -172,7 +214,7 @@ def ship(run: Path, dest: Path | None = None, force: bool = False, say: Callable
     test = held_out_test(results, run / "results.json")
     world = config["world"]
     dest = dest or default_checkpoint(config["method"], world["robots"], world["obstacles"], world["dynamics"])
-    replaced = _replacement(run, config, test, dest, force)
+    replaced = _replacement(run, config, results, dest, force)
     dest.mkdir(parents=True, exist_ok=True)
     for name in SHIPPED_FILES:
         shutil.copyfile(run / "best" / name, dest / name)

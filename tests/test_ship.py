@@ -1,0 +1,76 @@
+"""Shipping a run over a shipped checkpoint: the stream that chose the checkpoints decides, never the held-out test."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+import torch
+
+from toolkit import train
+from toolkit.ship import ShipError, ship, stream_result
+
+torch.set_num_threads(1)
+TINY = ["--num-envs", "8", "--eval-every", "160", "--eval-episodes", "4", "--no-progress",
+        "--set", "test_episodes=4", "--set", "select_episodes=6", "--set", "select_top=2",
+        "--set", "world.episode_length=20", "--set", "checkpoint_every=160",
+        "--set", "hidden=16", "--set", "batch_size=32", "--set", "learning_starts=64"]
+
+
+def _edit(run: Path, stream_success: float | None, test_success: float) -> None:
+    """Rewrite ``run``'s recorded stream success of its chosen checkpoint (None: drop the re-selection record)
+    and its held-out success."""
+    path = run / "results.json"
+    results = json.loads(path.read_text())
+    if stream_success is None:
+        results.pop("selection")
+    else:
+        chosen = results["selection"]["chosen"]
+        row = next(r for r in results["selection"]["candidates"] if r["checkpoint"] == chosen)
+        row["selection_success"] = stream_success
+    results["test_best"]["success_rate"] = test_success
+    path.write_text(json.dumps(results))
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("ship") / "run"
+    assert train.main(["marl-rvo", "--timesteps", "640", "--out", str(out), *TINY, "--seed", "3"]) == 0
+    return out
+
+
+def _copy(run: Path, where: Path, stream_success: float | None, test_success: float) -> Path:
+    shutil.copytree(run, where)
+    _edit(where, stream_success, test_success)
+    return where
+
+
+@pytest.mark.slow
+def test_the_stream_decides_between_two_runs_not_the_held_out_test(tiny_run: Path, tmp_path: Path) -> None:
+    assert stream_result(json.loads((tiny_run / "results.json").read_text()))["episodes"] == 6
+    dest = tmp_path / "shipped"
+    shipped_run = _copy(tiny_run, tmp_path / "a", stream_success=0.80, test_success=0.70)
+    ship(shipped_run, dest, say=lambda _: None)
+    # better on the held-out test, worse on the stream: refused, and the message names the stream
+    worse = _copy(tiny_run, tmp_path / "b", stream_success=0.79, test_success=0.95)
+    with pytest.raises(ShipError, match="re-selection stream"):
+        ship(worse, dest, say=lambda _: None)
+    assert json.loads((dest / "results.json").read_text())["test_best"]["success_rate"] == 0.70
+    # worse on the held-out test, better on the stream: it replaces the shipped one
+    said: list[str] = []
+    better = _copy(tiny_run, tmp_path / "c", stream_success=0.81, test_success=0.60)
+    ship(better, dest, say=said.append)
+    assert json.loads((dest / "results.json").read_text())["test_best"]["success_rate"] == 0.60
+    assert len(said) == 1 and "replaced" in said[0]
+
+
+@pytest.mark.slow
+def test_records_without_a_re_selection_fall_back_to_the_held_out_test(tiny_run: Path, tmp_path: Path) -> None:
+    dest = tmp_path / "shipped"
+    ship(_copy(tiny_run, tmp_path / "a", stream_success=None, test_success=0.70), dest, say=lambda _: None)
+    with pytest.raises(ShipError, match="test success 50.0%"):
+        ship(_copy(tiny_run, tmp_path / "b", stream_success=0.99, test_success=0.50), dest, say=lambda _: None)
+    ship(_copy(tiny_run, tmp_path / "c", stream_success=0.10, test_success=0.75), dest, say=lambda _: None)
+    assert json.loads((dest / "results.json").read_text())["test_best"]["success_rate"] == 0.75
