@@ -9,6 +9,9 @@ eval_seed: 20000
 test_episodes: 500
 test_seed: 10000
 checkpoint_every: 250000
+select_top: 5
+select_episodes: 1000
+select_seed: 30000
 log_every: 20000
 world:
   robots: 3
@@ -47,10 +50,7 @@ algo:
   num_envs: 64
   save_replay: false
   torch_threads: 1
-  seed: 1
+  seed: 2
   critic: team
   n_step: 3
   heading_range: 0.1
-select_top: 5
-select_episodes: 1000
-select_seed: 30000
