@@ -43,9 +43,18 @@ def _read(path: Path) -> str:
     return _require(path).read_text()
 
 
+def _seconds(ttg: float | None) -> float:
+    """A recorded mean time to goal (s); None or NaN (nothing succeeded) as infinity."""
+    return math.inf if ttg is None or math.isnan(float(ttg)) else float(ttg)
+
+
+def _seconds_text(ttg: float | None) -> str:
+    seconds = _seconds(ttg)
+    return "n/a" if math.isinf(seconds) else f"{seconds:.2f} s"
+
+
 def _test_line(label: str, test: dict[str, Any]) -> str:
-    ttg = test.get("mean_time_to_goal")
-    ttg_text = "n/a" if ttg is None or ttg != ttg else f"{ttg:.2f} s"
+    ttg_text = _seconds_text(test.get("mean_time_to_goal"))
     return (f"- {label}: success {100 * test['success_rate']:.1f}% ({round(test['success_rate'] * test['episodes'])}/"
             f"{test['episodes']}), {test['collisions']} collisions in {test['collision_episodes']} episodes, "
             f"mean time to goal {ttg_text}, mean return {test['mean_return']:.1f}")
@@ -82,7 +91,7 @@ def _selection_lines(results: dict[str, Any]) -> list[str]:
     selection = results.get("selection")
     if not selection:
         return []
-    chosen = next(row for row in selection["candidates"] if row["checkpoint"] == selection["chosen"])
+    chosen = _chosen_candidate(selection)
     count = len(selection["candidates"])
     return [f"- Re-selected among {count} distinct checkpoint{'s' * (count != 1)} (`best/`, `latest/` and the "
             f"candidates the run kept, `select_top` {selection['top']}) on {selection['episodes']} episodes of seed "
@@ -116,9 +125,7 @@ def held_out_test(results: dict[str, Any], where: Path) -> dict[str, Any]:
 
 def test_score(test: dict[str, Any]) -> tuple[float, float, float]:
     """Order of held-out test results: higher success rate, then fewer collisions, then shorter time to goal."""
-    ttg = test.get("mean_time_to_goal")
-    ttg = math.inf if ttg is None or (isinstance(ttg, float) and math.isnan(ttg)) else float(ttg)
-    return float(test["success_rate"]), -float(test["collisions"]), -ttg
+    return float(test["success_rate"]), -float(test["collisions"]), -_seconds(test.get("mean_time_to_goal"))
 
 
 def stream_result(results: dict[str, Any]) -> dict[str, Any] | None:
@@ -127,39 +134,41 @@ def stream_result(results: dict[str, Any]) -> dict[str, Any] | None:
     selection = results.get("selection")
     if not selection:
         return None
+    chosen = _chosen_candidate(selection)
+    return {"seed": selection["seed"], "episodes": selection["episodes"],
+            "success_rate": chosen["selection_success"], "mean_time_to_goal": chosen.get("selection_time_to_goal")}
+
+
+def _chosen_candidate(selection: dict[str, Any]) -> dict[str, Any]:
+    """The row of the re-selection's ``candidates`` that it chose."""
     chosen = next((row for row in selection.get("candidates", []) if row.get("checkpoint") == selection.get("chosen")),
                   None)
     if chosen is None:
         raise ShipError(f"results.json: the re-selection's chosen checkpoint {selection.get('chosen')!r} is not "
                         "among its candidates")
-    return {"seed": selection["seed"], "episodes": selection["episodes"],
-            "success_rate": chosen["selection_success"], "mean_time_to_goal": chosen.get("selection_time_to_goal")}
+    return chosen
 
 
 def stream_score(stream: dict[str, Any]) -> tuple[float, float]:
     """Order of re-selection results: higher success rate, then shorter time to goal (a missing one last)."""
-    ttg = stream.get("mean_time_to_goal")
-    ttg = math.inf if ttg is None or (isinstance(ttg, float) and math.isnan(ttg)) else float(ttg)
-    return float(stream["success_rate"]), -ttg
+    return float(stream["success_rate"]), -_seconds(stream.get("mean_time_to_goal"))
 
 
 def describe_stream(stream: dict[str, Any]) -> str:
-    ttg = stream.get("mean_time_to_goal")
-    ttg_text = "n/a" if ttg is None or ttg != ttg else f"{ttg:.2f} s"
     return (f"success {100 * stream['success_rate']:.1f}% on the re-selection stream ({stream['episodes']} episodes "
-            f"of seed {stream['seed']} + i), time to goal {ttg_text}")
+            f"of seed {stream['seed']} + i), time to goal {_seconds_text(stream.get('mean_time_to_goal'))}")
 
 
 def describe_test(test: dict[str, Any]) -> str:
-    ttg = test.get("mean_time_to_goal")
-    ttg_text = "n/a" if ttg is None or ttg != ttg else f"{ttg:.2f} s"
+    ttg_text = _seconds_text(test.get("mean_time_to_goal"))
     return (f"test success {100 * test['success_rate']:.1f}% of {test['episodes']}, {test['collisions']} collisions, "
             f"time to goal {ttg_text}")
 
 
-def _replacement(run: Path, config: dict[str, Any], results: dict[str, Any], dest: Path, force: bool) -> str | None:
-    """What shipping ``run`` to ``dest`` replaces (None: nothing); ``ShipError`` if it is worse and not ``force``."""
-    test = held_out_test(results, run / "results.json")
+def _replacement(run: Path, config: dict[str, Any], results: dict[str, Any], test: dict[str, Any], dest: Path,
+                 force: bool) -> str | None:
+    """What shipping ``run`` (its ``results.json`` and held-out ``test`` from it) to ``dest`` replaces (None:
+    nothing); ``ShipError`` if it is worse and not ``force``."""
     if not (dest / "meta.json").is_file():
         return None
     old_path = dest / "results.json"
@@ -214,7 +223,7 @@ def ship(run: Path, dest: Path | None = None, force: bool = False, say: Callable
     test = held_out_test(results, run / "results.json")
     world = config["world"]
     dest = dest or default_checkpoint(config["method"], world["robots"], world["obstacles"], world["dynamics"])
-    replaced = _replacement(run, config, results, dest, force)
+    replaced = _replacement(run, config, results, test, dest, force)
     dest.mkdir(parents=True, exist_ok=True)
     for name in SHIPPED_FILES:
         shutil.copyfile(run / "best" / name, dest / name)
