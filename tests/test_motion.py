@@ -1,0 +1,94 @@
+"""``evaluate.motion``: the per-episode motion statistics on hand-made traces, and on real RVO episodes the
+invariants they must keep (the travel ends before the episode, no robot drives less than its straight line)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from envs.config import WorldConfig
+from evaluate.motion import APPROACH, MotionTrace, main, method_motion, motion_report, motion_statistics
+from toolkit.evaluation import evaluation_scenarios
+
+DT = 0.1
+
+
+def _trace(distance: list[list[float]], forward: list[list[float]], turn: list[list[float]]) -> MotionTrace:
+    """One robot and one goal per episode; the lists are ``[step][episode]``."""
+    forward_speed = np.array(forward)[..., None]  # (T, E, 1)
+    return MotionTrace(speed=np.abs(forward_speed), forward_speed=forward_speed, turn_rate=np.array(turn)[..., None],
+                       goal_distances=np.array(distance)[..., None, None])
+
+
+def test_statistics_count_only_each_episodes_own_steps_and_the_steps_away_from_the_goals():
+    trace = _trace(distance=[[0.5, 0.5], [0.35, 0.2], [0.25, 0.05], [0.05, 0.05]],
+                   forward=[[-0.5, 0.4], [0.1, -0.4], [-0.03, 0.4], [-1.0, 0.4]],
+                   turn=[[1.0, 5.0], [2.0, 7.0], [3.0, 9.0], [100.0, 100.0]])
+    stats = motion_statistics(trace, steps=np.array([4, 2]), dt=DT)
+    # episode 0: within 0.3 m from step 3 on; away (> 0.1 m) on steps 1-3, two of them backwards
+    assert stats["approach_time_s"][0] == pytest.approx(3 * DT)
+    assert stats["turn_rate_away_radps"][0] == pytest.approx(2.0)
+    assert stats["reverse_share_away"][0] == pytest.approx(2 / 3)
+    assert stats["speed_mps"][0] == pytest.approx((0.5 + 0.1 + 0.03 + 1.0) / 4)
+    # episode 1 ended at step 2: the robot was within 0.3 m at step 2, and steps 3-4 do not count
+    assert stats["approach_time_s"][1] == pytest.approx(2 * DT)
+    assert stats["turn_rate_away_radps"][1] == pytest.approx(6.0)
+    assert stats["reverse_share_away"][1] == pytest.approx(0.5)
+
+
+def test_an_episode_that_never_approaches_or_never_leaves_the_goals_gives_nan_not_zero():
+    trace = _trace(distance=[[0.9, 0.02], [0.8, 0.03]], forward=[[0.3, 0.0], [0.3, 0.0]],
+                   turn=[[0.0, 0.0], [0.0, 0.0]])
+    stats = motion_statistics(trace, steps=np.array([2, 2]), dt=DT)
+    assert np.isnan(stats["approach_time_s"][0]) and stats["approach_time_s"][1] == pytest.approx(DT)
+    assert np.isnan(stats["turn_rate_away_radps"][1]) and np.isnan(stats["reverse_share_away"][1])
+
+
+def test_the_worst_served_goal_decides_the_approach():
+    # robot 0 sits on goal 0 throughout; robot 1 reaches 0.3 m of goal 1 only at step 3
+    distances = np.array([[[[0.0, 1.0], [1.0, d]]] for d in (0.9, 0.5, APPROACH)])  # (T=3, E=1, N=2, M=2)
+    zeros = np.zeros((3, 1, 2))
+    trace = MotionTrace(speed=zeros, forward_speed=zeros, turn_rate=zeros, goal_distances=distances)
+    assert motion_statistics(trace, np.array([3]), DT)["approach_time_s"][0] == pytest.approx(3 * DT)
+
+
+def test_steps_of_the_wrong_shape_are_refused():
+    trace = _trace(distance=[[0.5]], forward=[[0.1]], turn=[[0.0]])
+    with pytest.raises(ValueError, match="steps: expected shape"):
+        motion_statistics(trace, steps=np.array([1, 1]), dt=DT)
+
+
+def test_rvo_episodes_keep_the_invariants_and_the_same_seed_gives_the_same_numbers():
+    config = WorldConfig(robots=3, obstacles=2)
+    result, stats = method_motion("rvo", config, episodes=6, seed=10_000)
+    assert result.success.sum() >= 4
+    solved = result.success
+    # the travel (every goal within 0.3 m) ends no later than the episode (every goal covered)
+    assert np.all(stats["approach_time_s"][solved] <= stats["time_to_goal_s"][solved] + 1e-9)
+    # no robot reaches its goal on a path shorter than the straight line (less the coverage radius)
+    scenarios = evaluation_scenarios(config, result.seeds)
+    for e in np.flatnonzero(solved):
+        straight = np.linalg.norm(scenarios.starts[e] - scenarios.goals[e][result.assignment[e], :2], axis=-1)
+        assert stats["path_per_robot_m"][e] * config.robots >= (straight - config.coverage_threshold).sum()
+    assert np.all(stats["speed_mps"] <= config.max_speed + 1e-9)
+    again = method_motion("rvo", config, episodes=6, seed=10_000)[1]
+    for name, values in stats.items():
+        np.testing.assert_array_equal(values, again[name], err_msg=name)
+
+
+def test_the_report_pairs_the_methods_on_the_episodes_both_solved():
+    config = WorldConfig(robots=3, obstacles=2)
+    report = motion_report(["rvo", "gap"], config, episodes=4, progress=False)
+    both = method_motion("rvo", config, 4)[0].success & method_motion("gap", config, 4)[0].success
+    assert report["paired_episodes"] == int(both.sum())
+    rvo_alone = method_motion("rvo", config, 4)[1]["time_to_goal_s"][both].mean()
+    assert report["methods"]["rvo"]["paired"]["time_to_goal_s"] == pytest.approx(rvo_alone)
+
+
+def test_cli_refuses_a_checkpoint_without_exactly_one_learned_method(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["--methods", "rvo,gap", "--checkpoint", str(tmp_path), "--episodes", "2", "--no-progress"])
+    assert "--checkpoint: needs exactly one learned method" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["--methods", "no-such-method", "--episodes", "2", "--no-progress"])
+    assert "no-such-method" in capsys.readouterr().err
