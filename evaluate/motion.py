@@ -33,6 +33,7 @@ import numpy as np
 from envs.config import WorldConfig
 from envs.dynamics import DYNAMICS
 from envs.world import StepResult, World
+from toolkit.checkpoint import machine_info
 from toolkit.evaluation import EVAL_SEED, EvaluationResult, evaluate, merge_results
 from toolkit.user_methods import MethodError, accepts_checkpoint, build_policy, resolve_method
 
@@ -149,7 +150,8 @@ def motion_report(methods: list[str], config: WorldConfig, episodes: int, seed: 
     report: dict[str, Any] = {"config": {"world": config.to_dict(), "episodes": episodes, "seed": seed,
                                          "methods": methods, "checkpoint": checkpoint,
                                          "approach_m": APPROACH, "away_m": AWAY, "reverse_mps": REVERSE},
-                              "paired_episodes": int(paired.sum()), "methods": {}, "skipped": skipped}
+                              "paired_episodes": int(paired.sum()), "methods": {}, "skipped": skipped,
+                              "machine": machine_info()}  # the CPU behind the numbers
     for method, (result, stats) in runs.items():
         report["methods"][method] = {"success_rate": result.success_rate,
                                      "paired": {name: _nanmean(stats[name][paired]) for name in STATISTICS}}

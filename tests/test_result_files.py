@@ -20,6 +20,7 @@ ROWS: dict[str, list[str]] = {
     "`compare/reference_N{n}_K3_holonomic.json`, `compare/safety_{vo,min}_N{n}_K3_holonomic.json`":
         ["compare/reference_*.json", "compare/safety_*.json"],
     "`compare/deviation_{setting}_N3_K3_holonomic.json`": ["compare/deviation_*_N3_K3_holonomic.json"],
+    "`motion/N{n}_K{k}_{dynamics}.json`": ["motion/N*_K*_*.json"],
     "`training/<run>/`": ["training/*/"],
     "`experiments/<run>/`": ["experiments/*/"],
 }
@@ -60,7 +61,8 @@ def test_results_readme_names_the_cpu_of_every_file(row: str) -> None:
 
 def test_every_result_file_is_described_by_a_readme_row() -> None:
     described = {path for patterns in ROWS.values() for pattern in patterns for path in RESULTS.glob(pattern)}
-    files = {path for pattern in ("baselines/*.json", "*.json", "compare/*.json", "training/*/", "experiments/*/")
+    files = {path for pattern in ("baselines/*.json", "*.json", "compare/*.json", "motion/*.json", "training/*/",
+                                        "experiments/*/")
              for path in RESULTS.glob(pattern)}
     assert files <= described, f"result files without a README row: {sorted(map(str, files - described))}"
     assert set(ROWS) <= set(readme_rows())
