@@ -11,7 +11,8 @@ steps until the episode ended (``motion_statistics``):
 - ``turn_rate_away_radps``: mean ``|omega|`` on the robot-steps farther than ``AWAY`` (0.1 m) from every goal
   (a unicycle that weaves on its way turns a lot there);
 - ``reverse_share_away``: the share of those robot-steps driven backwards (speed along the heading below
-  ``-REVERSE`` m/s).
+  ``-REVERSE`` m/s). Both matter for a unicycle; a holonomic robot drives any way whatever its heading, so
+  for it they describe only how the heading is turned toward the goals' headings.
 
 The report averages each over the episodes that *every* method solved (paired, as the time-to-goal ratios of
 docs/TUNING.md are), so two methods are compared on the same scenes.
