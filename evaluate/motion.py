@@ -216,8 +216,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         config = WorldConfig(robots=args.robots, obstacles=args.obstacles, dynamics=args.dynamics)
     except ValueError as error:
         parser.error(str(error))
-    report = motion_report(methods, config, args.episodes, args.seed,
-                           None if args.checkpoint is None else str(args.checkpoint), progress=not args.no_progress)
+    try:
+        report = motion_report(methods, config, args.episodes, args.seed,
+                               None if args.checkpoint is None else str(args.checkpoint),
+                               progress=not args.no_progress)
+    except ValueError as error:  # e.g. a scene too crowded to place, a checkpoint for another world
+        parser.error(str(error))
     print(describe(report))
     if args.json:
         args.json.write_text(json.dumps(report, indent=2))

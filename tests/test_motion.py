@@ -92,3 +92,9 @@ def test_cli_refuses_a_checkpoint_without_exactly_one_learned_method(tmp_path, c
     with pytest.raises(SystemExit):
         main(["--methods", "no-such-method", "--episodes", "2", "--no-progress"])
     assert "no-such-method" in capsys.readouterr().err
+
+
+def test_cli_names_a_world_that_cannot_be_built(capsys):
+    with pytest.raises(SystemExit):
+        main(["--methods", "rvo", "--robots", "40", "--obstacles", "12", "--episodes", "2", "--no-progress"])
+    assert "do not fit" in capsys.readouterr().err
