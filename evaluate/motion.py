@@ -31,9 +31,10 @@ from typing import Any
 
 import numpy as np
 
-from envs.config import WorldConfig
+from envs.config import SAFETY_MODES, WorldConfig
 from envs.dynamics import DYNAMICS
 from envs.world import StepResult, World
+from evaluate.compare import apply_world_overrides
 from toolkit.checkpoint import machine_info
 from toolkit.evaluation import EVAL_SEED, EvaluationResult, evaluate, merge_results
 from toolkit.user_methods import MethodError, accepts_checkpoint, build_policy, resolve_method
@@ -99,10 +100,12 @@ def motion_statistics(trace: MotionTrace, steps: np.ndarray, dt: float) -> dict[
 
 
 def method_motion(method: str, config: WorldConfig, episodes: int, seed: int = EVAL_SEED,
-                  checkpoint: str | None = None) -> tuple[EvaluationResult, dict[str, np.ndarray]]:
-    """Run ``method`` on episodes ``0 .. episodes - 1`` of the evaluation ``seed``; its ``EvaluationResult`` and
-    the per-episode statistics ``(episodes,)`` of every name in ``STATISTICS``. Raises ``FileNotFoundError`` for a
-    learned method without a checkpoint for ``config``."""
+                  checkpoint: str | None = None, safety: str | None = None
+                  ) -> tuple[EvaluationResult, dict[str, np.ndarray]]:
+    """Run ``method`` on episodes ``0 .. episodes - 1`` of the evaluation ``seed`` (under the world safety mode
+    ``safety``, default the method's own); its ``EvaluationResult`` and the per-episode statistics
+    ``(episodes,)`` of every name in ``STATISTICS``. Raises ``FileNotFoundError`` for a learned method without a
+    checkpoint for ``config``."""
     policy = build_policy(method, **({} if checkpoint is None else {"checkpoint": checkpoint}))
     results: list[EvaluationResult] = []
     parts: list[dict[str, np.ndarray]] = []
@@ -110,7 +113,7 @@ def method_motion(method: str, config: WorldConfig, episodes: int, seed: int = E
         recorder = MotionRecorder()
         count = min(CHUNK, episodes - first)
         result = evaluate(policy, config, episodes=count, seed=seed, first_episode=first, num_envs=count,
-                          observer=recorder)
+                          safety=safety, observer=recorder)
         results.append(result)
         parts.append(motion_statistics(recorder.trace(), result.steps, config.dt))
     result = merge_results(results)
@@ -126,10 +129,13 @@ def _nanmean(values: np.ndarray) -> float | None:
 
 
 def motion_report(methods: list[str], config: WorldConfig, episodes: int, seed: int = EVAL_SEED,
-                  checkpoint: str | None = None, progress: bool = True) -> dict[str, Any]:
+                  checkpoint: str | None = None, progress: bool = True, safety: str | None = None,
+                  world_overrides: list[str] | None = None) -> dict[str, Any]:
     """The JSON-shaped report: per method its success rate and the paired means of ``STATISTICS`` (over the
     episodes every evaluated method solved); methods that do not apply or have no checkpoint are skipped with
-    the reason. ``checkpoint`` goes to every learned method in ``methods`` (so give one learned method with it)."""
+    the reason. ``checkpoint`` goes to every learned method in ``methods`` (so give one learned method with it);
+    ``safety`` runs every method under that world safety mode; ``world_overrides`` (``--world KEY=VALUE``, as
+    ``evaluate.compare``) only records the settings already applied to ``config``."""
     from tqdm import tqdm
 
     runs: dict[str, tuple[EvaluationResult, dict[str, np.ndarray]]] = {}
@@ -140,7 +146,7 @@ def motion_report(methods: list[str], config: WorldConfig, episodes: int, seed: 
         if reason is None:
             try:
                 runs[method] = method_motion(method, config, episodes, seed,
-                                             checkpoint if accepts_checkpoint(cls) else None)
+                                             checkpoint if accepts_checkpoint(cls) else None, safety)
             except FileNotFoundError as missing:
                 reason = str(missing)
         if reason is not None:
@@ -149,7 +155,8 @@ def motion_report(methods: list[str], config: WorldConfig, episodes: int, seed: 
     for result, _ in runs.values():
         paired &= result.success
     report: dict[str, Any] = {"config": {"world": config.to_dict(), "episodes": episodes, "seed": seed,
-                                         "methods": methods, "checkpoint": checkpoint,
+                                         "methods": methods, "checkpoint": checkpoint, "safety": safety,
+                                         "world_overrides": list(world_overrides or []),
                                          "approach_m": APPROACH, "away_m": AWAY, "reverse_mps": REVERSE},
                               "paired_episodes": int(paired.sum()), "methods": {}, "skipped": skipped,
                               "machine": machine_info()}  # the CPU behind the numbers
@@ -174,6 +181,10 @@ def describe(report: dict[str, Any]) -> str:
     lines.append(f"Means over the {report['paired_episodes']} of {report['config']['episodes']} episodes every "
                  f"method solved. Approach: every goal has a robot within {APPROACH} m; away: a robot farther "
                  f"than {AWAY} m from every goal; backing up: speed along the heading below -{REVERSE} m/s.")
+    if report["config"]["safety"]:
+        lines.append(f"Every method ran under the world safety mode {report['config']['safety']!r}.")
+    if report["config"]["world_overrides"]:
+        lines.append("World settings changed: " + ", ".join(report["config"]["world_overrides"]) + ".")
     lines += [f"skipped {method}: {reason}" for method, reason in report["skipped"].items()]
     return "\n".join(lines)
 
@@ -193,6 +204,12 @@ def build_parser() -> argparse.ArgumentParser:
         f"Evaluation seed; episode i uses scenario seed seed + i. Default: {EVAL_SEED} (the held-out episodes)."))
     parser.add_argument("--checkpoint", type=Path, default=None, help=(
         "Checkpoint folder for the one learned method in --methods instead of the shipped one. Default: shipped."))
+    parser.add_argument("--safety", default=None, choices=list(SAFETY_MODES), help=(
+        "World safety mode for every method instead of each method's own (none: no safety layer). "
+        "Default: each method's own."))
+    parser.add_argument("--world", action="append", default=[], metavar="KEY=VALUE", help=(
+        "Change a setting of the evaluation world (repeatable), as python -m evaluate.compare --world, e.g. "
+        "force_noise_std=0. Default: the world's defaults."))
     parser.add_argument("--json", type=Path, default=None, help="Write the report as JSON here. Default: no file.")
     parser.add_argument("--no-progress", action="store_true", help="Hide the progress bar. Default: shown.")
     return parser
@@ -213,13 +230,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if args.checkpoint is not None and len(learned) != 1:
         parser.error(f"--checkpoint: needs exactly one learned method in --methods, got {learned or 'none'}")
     try:
-        config = WorldConfig(robots=args.robots, obstacles=args.obstacles, dynamics=args.dynamics)
+        config = apply_world_overrides(
+            WorldConfig(robots=args.robots, obstacles=args.obstacles, dynamics=args.dynamics), args.world)
     except ValueError as error:
         parser.error(str(error))
     try:
         report = motion_report(methods, config, args.episodes, args.seed,
                                None if args.checkpoint is None else str(args.checkpoint),
-                               progress=not args.no_progress)
+                               progress=not args.no_progress, safety=args.safety, world_overrides=args.world)
     except ValueError as error:  # e.g. a scene too crowded to place, a checkpoint for another world
         parser.error(str(error))
     print(describe(report))

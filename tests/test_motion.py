@@ -98,3 +98,14 @@ def test_cli_names_a_world_that_cannot_be_built(capsys):
     with pytest.raises(SystemExit):
         main(["--methods", "rvo", "--robots", "40", "--obstacles", "12", "--episodes", "2", "--no-progress"])
     assert "do not fit" in capsys.readouterr().err
+
+
+def test_safety_and_world_options_reach_the_episodes():
+    config = WorldConfig(robots=3, obstacles=2)
+    guarded, _ = method_motion("rvo", config, episodes=4, safety="min")
+    bare, _ = method_motion("rvo", config, episodes=4, safety="none")
+    assert guarded.projections.sum() > 0 and bare.projections.sum() == 0  # the layer acted only where it ran
+    report = main(["--methods", "rvo", "--obstacles", "2", "--episodes", "2", "--safety", "none",
+                   "--world", "force_noise_std=0", "--no-progress"])
+    assert report["config"]["world"]["force_noise_std"] == 0.0 and report["config"]["safety"] == "none"
+    assert report["config"]["world_overrides"] == ["force_noise_std=0"]
