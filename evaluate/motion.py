@@ -34,7 +34,7 @@ import numpy as np
 from envs.config import SAFETY_MODES, WorldConfig
 from envs.dynamics import DYNAMICS
 from envs.world import StepResult, World
-from evaluate.compare import apply_world_overrides
+from evaluate.compare import apply_world_overrides, with_world_overrides, describe as describe_config
 from toolkit.checkpoint import machine_info
 from toolkit.evaluation import EVAL_SEED, EvaluationResult, evaluate, merge_results
 from toolkit.user_methods import MethodError, accepts_checkpoint, build_policy, resolve_method
@@ -129,24 +129,22 @@ def _nanmean(values: np.ndarray) -> float | None:
 
 
 def motion_report(methods: list[str], config: WorldConfig, episodes: int, seed: int = EVAL_SEED,
-                  checkpoint: str | None = None, progress: bool = True, safety: str | None = None,
-                  world_overrides: list[str] | None = None) -> dict[str, Any]:
+                  checkpoint: dict[str, str] | None = None, progress: bool = True,
+                  safety: str | None = None) -> dict[str, Any]:
     """The JSON-shaped report: per method its success rate and the paired means of ``STATISTICS`` (over the
     episodes every evaluated method solved); methods that do not apply or have no checkpoint are skipped with
-    the reason. ``checkpoint`` goes to every learned method in ``methods`` (so give one learned method with it);
-    ``safety`` runs every method under that world safety mode; ``world_overrides`` (``--world KEY=VALUE``, as
-    ``evaluate.compare``) only records the settings already applied to ``config``."""
+    the reason. ``checkpoint`` ``{"method", "path"}`` gives one learned method its checkpoint and ``safety`` runs
+    every method under that world safety mode, as in ``evaluate.compare.compare``."""
     from tqdm import tqdm
 
     runs: dict[str, tuple[EvaluationResult, dict[str, np.ndarray]]] = {}
     skipped: dict[str, str] = {}
     for method in tqdm(methods, desc="motion", unit="method", disable=not progress):
-        cls = resolve_method(method)
-        reason = cls.not_applicable(config)
+        reason = resolve_method(method).not_applicable(config)
         if reason is None:
             try:
-                runs[method] = method_motion(method, config, episodes, seed,
-                                             checkpoint if accepts_checkpoint(cls) else None, safety)
+                path = checkpoint["path"] if checkpoint and checkpoint["method"] == method else None
+                runs[method] = method_motion(method, config, episodes, seed, path, safety)
             except FileNotFoundError as missing:
                 reason = str(missing)
         if reason is not None:
@@ -156,7 +154,6 @@ def motion_report(methods: list[str], config: WorldConfig, episodes: int, seed: 
         paired &= result.success
     report: dict[str, Any] = {"config": {"world": config.to_dict(), "episodes": episodes, "seed": seed,
                                          "methods": methods, "checkpoint": checkpoint, "safety": safety,
-                                         "world_overrides": list(world_overrides or []),
                                          "approach_m": APPROACH, "away_m": AWAY, "reverse_mps": REVERSE},
                               "paired_episodes": int(paired.sum()), "methods": {}, "skipped": skipped,
                               "machine": machine_info()}  # the CPU behind the numbers
@@ -167,7 +164,7 @@ def motion_report(methods: list[str], config: WorldConfig, episodes: int, seed: 
 
 
 def describe(report: dict[str, Any]) -> str:
-    """The report as a text table (paired means)."""
+    """The report as text: the configuration (``evaluate.compare``'s line), a table of paired means, a note."""
     header = ["method", "success", "time to goal s", "approach s", "path/robot m", "speed m/s",
               "turn rate away rad/s", "backing up away"]
     rows = [header]
@@ -177,14 +174,11 @@ def describe(report: dict[str, Any]) -> str:
                     + ["-" if paired[name] is None else f"{paired[name]:.2f}" for name in STATISTICS[:-1]]
                     + ["-" if paired["reverse_share_away"] is None else f"{100 * paired['reverse_share_away']:.0f}%"])
     widths = [max(len(row[i]) for row in rows) for i in range(len(header))]
-    lines = ["  ".join(cell.ljust(width) for cell, width in zip(row, widths)) for row in rows]
+    lines = [describe_config(report)] + ["  ".join(cell.ljust(width) for cell, width in zip(row, widths))
+                                          for row in rows]
     lines.append(f"Means over the {report['paired_episodes']} of {report['config']['episodes']} episodes every "
                  f"method solved. Approach: every goal has a robot within {APPROACH} m; away: a robot farther "
                  f"than {AWAY} m from every goal; backing up: speed along the heading below -{REVERSE} m/s.")
-    if report["config"]["safety"]:
-        lines.append(f"Every method ran under the world safety mode {report['config']['safety']!r}.")
-    if report["config"]["world_overrides"]:
-        lines.append("World settings changed: " + ", ".join(report["config"]["world_overrides"]) + ".")
     lines += [f"skipped {method}: {reason}" for method, reason in report["skipped"].items()]
     return "\n".join(lines)
 
@@ -235,9 +229,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     except ValueError as error:
         parser.error(str(error))
     try:
-        report = motion_report(methods, config, args.episodes, args.seed,
-                               None if args.checkpoint is None else str(args.checkpoint),
-                               progress=not args.no_progress, safety=args.safety, world_overrides=args.world)
+        checkpoint = None if args.checkpoint is None else {"method": learned[0], "path": str(args.checkpoint)}
+        report = with_world_overrides(motion_report(methods, config, args.episodes, args.seed, checkpoint,
+                                                    progress=not args.no_progress, safety=args.safety), args.world)
     except ValueError as error:  # e.g. a scene too crowded to place, a checkpoint for another world
         parser.error(str(error))
     print(describe(report))

@@ -79,9 +79,10 @@ def test_rvo_episodes_keep_the_invariants_and_the_same_seed_gives_the_same_numbe
 def test_the_report_pairs_the_methods_on_the_episodes_both_solved():
     config = WorldConfig(robots=3, obstacles=2)
     report = motion_report(["rvo", "gap"], config, episodes=4, progress=False)
-    both = method_motion("rvo", config, 4)[0].success & method_motion("gap", config, 4)[0].success
+    rvo, rvo_stats = method_motion("rvo", config, 4)
+    both = rvo.success & method_motion("gap", config, 4)[0].success
     assert report["paired_episodes"] == int(both.sum())
-    rvo_alone = method_motion("rvo", config, 4)[1]["time_to_goal_s"][both].mean()
+    rvo_alone = rvo_stats["time_to_goal_s"][both].mean()
     assert report["methods"]["rvo"]["paired"]["time_to_goal_s"] == pytest.approx(rvo_alone)
 
 
@@ -109,3 +110,10 @@ def test_safety_and_world_options_reach_the_episodes():
                    "--world", "force_noise_std=0", "--no-progress"])
     assert report["config"]["world"]["force_noise_std"] == 0.0 and report["config"]["safety"] == "none"
     assert report["config"]["world_overrides"] == ["force_noise_std=0"]
+
+
+def test_a_given_checkpoint_goes_to_its_method_and_a_missing_one_is_skipped_by_name(tmp_path):
+    missing = tmp_path / "no_such_checkpoint"
+    report = motion_report(["marl-rvo", "rvo"], WorldConfig(robots=3, obstacles=2), episodes=2,
+                           checkpoint={"method": "marl-rvo", "path": str(missing)}, progress=False)
+    assert list(report["methods"]) == ["rvo"] and str(missing) in report["skipped"]["marl-rvo"]
