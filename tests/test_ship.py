@@ -74,3 +74,26 @@ def test_records_without_a_re_selection_fall_back_to_the_held_out_test(tiny_run:
         ship(_copy(tiny_run, tmp_path / "b", stream_success=0.99, test_success=0.50), dest, say=lambda _: None)
     ship(_copy(tiny_run, tmp_path / "c", stream_success=0.10, test_success=0.75), dest, say=lambda _: None)
     assert json.loads((dest / "results.json").read_text())["test_best"]["success_rate"] == 0.75
+
+
+@pytest.mark.slow
+def test_an_averaged_checkpoint_is_shipped_with_its_sources_named(tiny_run: Path, tmp_path: Path) -> None:
+    from toolkit.checkpoint import average_checkpoints, read_meta
+    from toolkit.selection import CANDIDATE_DIR
+
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    sources = [run / "latest", *sorted((run / CANDIDATE_DIR).iterdir())]
+    steps = [read_meta(folder)["steps"] for folder in sources]
+    shutil.rmtree(run / "best")
+    average_checkpoints(sources, run / "best")
+    results = json.loads((run / "results.json").read_text())
+    results["selection"].update(average=0.5, chosen="average")
+    results["selection"]["candidates"].append({"checkpoint": "average", "steps": max(steps), "validation_success": None,
+                                               "selection_success": 0.9, "selection_time_to_goal": 5.0,
+                                               "averaged_steps": steps})
+    (run / "results.json").write_text(json.dumps(results))
+    record = (ship(run, tmp_path / "shipped", say=lambda _: None) / "TRAINING.md").read_text()
+    assert f"`average`, the weight average of the checkpoints at {', '.join(f'{s:,}' for s in steps)} transitions" in record
+    assert "and their average from 50% of the run on" in record and "success 90.0% there" in record
+    assert "Not validated itself (a weight average" in record

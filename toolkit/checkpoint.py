@@ -36,7 +36,7 @@ import warnings
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator, Mapping
+from typing import Any, Iterator, Mapping, Sequence
 
 import torch
 
@@ -316,6 +316,56 @@ def load_checkpoint(path: str | Path, method: str | None = None, world_config: A
     if replay and REPLAY_FILE in meta["files"]:
         result.replay = _load_file(directory, REPLAY_FILE, meta)
     return result
+
+
+AVERAGED_KEY = "averaged_from"  # meta.json of an averaged checkpoint: the checkpoints it averages
+
+
+def average_checkpoints(sources: Sequence[str | Path], target: str | Path) -> Path:
+    """Write the checkpoint whose tensors are the element-wise mean of ``sources``' (two or more of one run;
+    stochastic weight averaging over its late trajectory) to ``target``; returns ``target``.
+
+    Every source must hold the same method, world and tensor names, shapes and dtypes (``CheckpointError``
+    otherwise). Floating tensors are averaged in float64 and cast back; any other tensor must be equal in all
+    sources. The meta is the source with the most transitions' (``steps``) without its validation, and
+    there is no optimizer state (an averaged checkpoint acts and is evaluated; it is not resumed); it adds
+    ``averaged_from``: the sources' directories and ``steps``, in the order given.
+    """
+    if len(sources) < 2:
+        raise ValueError(f"averaging needs at least two checkpoints, got {len(sources)}")
+    loaded = [load_checkpoint(source) for source in sources]
+    first = loaded[0]
+    for other in loaded[1:]:
+        for key in ("method", "world"):
+            if other.meta.get(key) != first.meta.get(key):
+                raise CheckpointError(f"checkpoints {first.path} and {other.path}: different {key} "
+                                      f"({first.meta.get(key)!r} vs {other.meta.get(key)!r}); only one run's "
+                                      "checkpoints can be averaged")
+        if set(other.model) != set(first.model):
+            raise CheckpointError(f"checkpoints {first.path} and {other.path}: different tensor names")
+        for name, tensor in first.model.items():
+            if other.model[name].shape != tensor.shape or other.model[name].dtype != tensor.dtype:
+                raise CheckpointError(f"checkpoints {first.path} and {other.path}: tensor {name} is "
+                                      f"{tuple(tensor.shape)} {tensor.dtype} vs {tuple(other.model[name].shape)} "
+                                      f"{other.model[name].dtype}")
+    averaged: dict[str, torch.Tensor] = {}
+    for name, tensor in first.model.items():
+        if tensor.is_floating_point():
+            total = torch.zeros(tensor.shape, dtype=torch.float64)
+            for checkpoint in loaded:
+                total += checkpoint.model[name].double()
+            averaged[name] = (total / len(loaded)).to(tensor.dtype)
+        elif all(torch.equal(checkpoint.model[name], tensor) for checkpoint in loaded):
+            averaged[name] = tensor
+        else:
+            raise CheckpointError(f"checkpoints {first.path} and others: non-floating tensor {name} differs, "
+                                  "it cannot be averaged")
+    latest = max(loaded, key=lambda checkpoint: int(checkpoint.meta.get("steps") or 0))
+    # not its validation either: ``evaluation`` and ``best_score`` describe the one source that was validated
+    meta = {k: v for k, v in latest.meta.items()
+            if k not in ("format", "versions", "files", META_HASH, "evaluation", "best_score")}
+    meta[AVERAGED_KEY] = [{"checkpoint": str(c.path), "steps": c.meta.get("steps")} for c in loaded]
+    return save_checkpoint(target, averaged, meta)
 
 
 def check_world(meta: Mapping[str, Any], world_config: Any, where: Path | str = "checkpoint") -> None:

@@ -8,6 +8,11 @@ and ``latest/`` on ``select_episodes`` episodes of a third stream, ``select_seed
 episodes of 30000 + i: neither the validation stream 20000 + i, nor the held-out test 10000 + i, nor
 training). The winner on that stream becomes ``best/``, the checkpoint the held-out test and
 ``toolkit.ship`` use; the held-out test never takes part in the choice.
+
+With ``select_average: share > 0`` the re-selection also scores one more candidate, ``average/``: the
+element-wise mean of the weights of ``latest/`` and the candidates saved at ``share`` or more of the run's
+transitions (``late_checkpoints``; stochastic weight averaging over the late trajectory, Izmailov et al.
+2018), judged on the same stream by the same score (docs/TUNING.md, session 25).
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from typing import Any
 Score = tuple[float, float, float]
 
 CANDIDATE_DIR = "candidates"
+AVERAGE_NAME = "average"  # the run folder's averaged candidate (``select_average``)
 
 
 def checkpoint_score(summary: dict[str, Any]) -> Score:
@@ -64,3 +70,18 @@ def choose(scores: dict[str, Score]) -> str:
         raise ValueError("no candidate checkpoints to choose from")
     best = max(scores.values())
     return next(name for name, score in scores.items() if score == best)
+
+
+def late_checkpoints(steps: dict[str, int], share: float) -> list[str]:
+    """The checkpoints to average: of ``steps`` (name -> transitions), those saved at ``share`` or more of
+    the most transitions, one name per distinct step count (the first given), ordered by transitions."""
+    if not 0.0 <= share < 1.0:
+        raise ValueError(f"share: must lie in [0, 1), got {share}")
+    if not steps:
+        return []
+    threshold = share * max(steps.values())
+    first: dict[int, str] = {}
+    for name, count in steps.items():
+        if count >= threshold:
+            first.setdefault(count, name)
+    return [first[count] for count in sorted(first)]

@@ -26,7 +26,7 @@ from typing import Any, Callable
 
 import yaml
 
-from toolkit.checkpoint import CheckpointError, load_checkpoint
+from toolkit.checkpoint import AVERAGED_KEY, CheckpointError, load_checkpoint
 from toolkit.learned import default_checkpoint
 from toolkit.methods import label as method_label
 
@@ -63,7 +63,6 @@ def _test_line(label: str, test: dict[str, Any]) -> str:
 def training_record(config: dict[str, Any], command: str, results: dict[str, Any], meta: dict[str, Any]) -> str:
     """The ``TRAINING.md`` text of a shipped checkpoint (markdown)."""
     world = config["world"]
-    evaluation = meta.get("evaluation", {})
     lines = [f"# {method_label(config['method'])}, N={world['robots']} robots, K={world['obstacles']} "
              f"obstacles, {world['dynamics']}: how this checkpoint was trained", "",
              f"- Command: `{command.strip()}`",
@@ -73,10 +72,7 @@ def training_record(config: dict[str, Any], command: str, results: dict[str, Any
              f"- Training safety `{config['train_safety']}`, evaluation safety `{config['eval_safety']}`. Full "
              "configuration: `config.yaml` next to this file.",
              *_parent_lines(config, results),
-             f"- {'Validated' if results.get('selection') else 'Selected on validation'} "
-             f"({config['eval_episodes']} episodes, seed {config['eval_seed']}+i) at "
-             f"{results.get('best_steps', evaluation.get('step', 0)):,} transitions, validation success "
-             f"{100 * evaluation.get('success_rate', float('nan')):.1f}%.",
+             _validation_line(config, results, meta),
              *_selection_lines(results),
              f"- Held-out test ({config['test_episodes']} episodes, seed {config['test_seed']}+i, the episodes of "
              "`python -m evaluate.compare`):"]
@@ -86,6 +82,18 @@ def training_record(config: dict[str, Any], command: str, results: dict[str, Any
     return "\n".join(lines) + "\n"
 
 
+def _validation_line(config: dict[str, Any], results: dict[str, Any], meta: dict[str, Any]) -> str:
+    """The checkpoint's periodic validation (an averaged checkpoint has none of its own)."""
+    evaluation = meta.get("evaluation") or {}
+    if meta.get(AVERAGED_KEY):
+        return (f"- Not validated itself (a weight average; validation: {config['eval_episodes']} episodes, seed "
+                f"{config['eval_seed']}+i, of each checkpoint it averages, in `evaluations.csv`).")
+    return (f"- {'Validated' if results.get('selection') else 'Selected on validation'} "
+            f"({config['eval_episodes']} episodes, seed {config['eval_seed']}+i) at "
+            f"{results.get('best_steps', evaluation.get('step', 0)):,} transitions, validation success "
+            f"{100 * evaluation.get('success_rate', float('nan')):.1f}%.")
+
+
 def _selection_lines(results: dict[str, Any]) -> list[str]:
     """The final re-selection (``toolkit/selection.py``), where the run had one."""
     selection = results.get("selection")
@@ -93,10 +101,16 @@ def _selection_lines(results: dict[str, Any]) -> list[str]:
         return []
     chosen = _chosen_candidate(selection)
     count = len(selection["candidates"])
-    return [f"- Re-selected among {count} distinct checkpoint{'s' * (count != 1)} (`best/`, `latest/` and the "
-            f"candidates the run kept, `select_top` {selection['top']}) on {selection['episodes']} episodes of seed "
-            f"{selection['seed']}+i (`toolkit/selection.py`, not the held-out test): `{chosen['checkpoint']}` at "
-            f"{chosen['steps']:,} transitions, success {100 * chosen['selection_success']:.1f}% there."]
+    averaged = chosen.get("averaged_steps")
+    what = (f"`{chosen['checkpoint']}`, the weight average of the checkpoints at "
+            f"{', '.join(f'{steps:,}' for steps in averaged)} transitions," if averaged else
+            f"`{chosen['checkpoint']}` at {chosen['steps']:,} transitions,")
+    pool = (f"`best/`, `latest/`, the candidates the run kept (`select_top` {selection['top']})"
+            + (f" and their average from {selection['average']:.0%} of the run on (`select_average`)"
+               if selection.get("average") else ""))
+    return [f"- Re-selected among {count} distinct checkpoint{'s' * (count != 1)} ({pool}) on "
+            f"{selection['episodes']} episodes of seed {selection['seed']}+i (`toolkit/selection.py`, not the "
+            f"held-out test): {what} success {100 * chosen['selection_success']:.1f}% there."]
 
 
 def _parent_lines(config: dict[str, Any], results: dict[str, Any]) -> list[str]:

@@ -68,19 +68,21 @@ from envs.config import WorldConfig
 from envs.dynamics import DYNAMICS
 from envs.scenario import sample_scenarios
 from toolkit.algorithms import ALGORITHMS, Trainer  # Trainer: re-exported
-from toolkit.checkpoint import (CheckpointError, atomic_write_text, json_safe, load_checkpoint, read_meta,
-                                save_checkpoint, versions)
+from toolkit.checkpoint import (AVERAGED_KEY, CheckpointError, atomic_write_text, average_checkpoints, json_safe,
+                                load_checkpoint, read_meta, save_checkpoint, versions)
 from toolkit.dataclass_io import DictConfig
 from toolkit.evaluation import EvaluationResult, evaluate
 from toolkit.methods import CONFIG_DIR, ConfigKey, method as method_row, trainable_methods
-from toolkit.selection import CANDIDATE_DIR, CandidatePool, candidate_name, checkpoint_score, choose
+from toolkit.selection import (AVERAGE_NAME, CANDIDATE_DIR, CandidatePool, candidate_name, checkpoint_score, choose,
+                               late_checkpoints)
 
 RUN_KEYS: tuple[str, ...] = ("method", "algorithm", "train_safety", "eval_safety", "timesteps", "eval_every",
                              "eval_episodes", "eval_seed", "test_episodes", "test_seed", "checkpoint_every",
-                             "log_every", "select_top", "select_episodes", "select_seed", "world", "algo",
+                             "log_every", "select_top", "select_episodes", "select_seed", "select_average", "world", "algo",
                              "parent")
 # The final re-selection (toolkit/selection.py) where a configuration does not set it: off.
-SELECTION_DEFAULTS: dict[str, int] = {"select_top": 0, "select_episodes": 1000, "select_seed": 30000}
+SELECTION_DEFAULTS: dict[str, int | float] = {"select_top": 0, "select_episodes": 1000, "select_seed": 30000,
+                                              "select_average": 0.0}
 CSV_FIELDS: tuple[str, ...] = ("step", "wall_time_s", "split", "checkpoint", "episodes", "success_rate",
                                "mean_time_to_goal", "collisions", "collision_episodes", "coverage_rate",
                                "mean_return", "eval_time_s")
@@ -334,6 +336,10 @@ def resolve_config(args: argparse.Namespace) -> tuple[dict[str, Any], Path]:
         value = config.get(key)
         if not isinstance(value, int) or isinstance(value, bool) or value < least:
             raise SystemExit(f"{key}: must be an integer >= {least}, got {value!r}")
+    share = config.get("select_average")
+    if isinstance(share, bool) or not isinstance(share, (int, float)) or not 0.0 <= share < 1.0:
+        raise SystemExit(f"select_average: must be a share of the run's transitions in [0, 1) (0: no averaged "
+                         f"candidate), got {share!r}")
     if config["select_top"] and _overlap((config["select_seed"], config["select_episodes"]),
                                          (config.get("test_seed", 0), config.get("test_episodes", 0))):
         raise SystemExit(f"select_seed: the selection episodes {config['select_seed']}+i (i < "
@@ -518,28 +524,42 @@ class Run:
             return None
         folders = {"best": self.out / "best", "latest": self.out / "latest"}
         folders.update((name, self.out / CANDIDATE_DIR / name) for name in sorted(self.candidates.members))
-        seen: set[int] = set()  # steps already evaluated: best/ is usually one of the candidates
+        metas = {name: read_meta(folder) for name, folder in folders.items()}
+        # an average is made of plain checkpoints only (best/ may be an earlier re-selection's average)
+        plain = {name: int(meta["steps"]) for name, meta in metas.items() if AVERAGED_KEY not in meta}
+        late = late_checkpoints(plain, float(c["select_average"])) if c["select_average"] else []
+        shutil.rmtree(self.out / AVERAGE_NAME, ignore_errors=True)  # an earlier re-selection's average
+        if len(late) >= 2:
+            folders[AVERAGE_NAME] = average_checkpoints([folders[name] for name in late], self.out / AVERAGE_NAME)
+            metas[AVERAGE_NAME] = read_meta(folders[AVERAGE_NAME])
+        # what was already evaluated: best/ is usually one of the candidates; an average is known by its sources
+        seen: set[int | tuple[int, ...]] = set()
         rows: list[dict[str, Any]] = []
         scores = {}
         for name, folder in folders.items():
-            meta = read_meta(folder)
+            meta = metas[name]
             steps = int(meta["steps"])
-            if steps in seen:
+            sources = [int(source["steps"]) for source in meta.get(AVERAGED_KEY) or []]
+            key = tuple(sources) if sources else steps
+            if key in seen:
                 continue
-            seen.add(steps)
+            seen.add(key)
             summary = self.evaluate("select", name, policy=make_policy(self.method, checkpoint=folder),
                                     step=steps).summary()
             scores[name] = checkpoint_score(summary)
             validation = meta.get("evaluation") or {}
-            rows.append({"checkpoint": name, "steps": steps, "validation_success": validation.get("success_rate"),
-                         "selection_success": summary["success_rate"],
-                         "selection_time_to_goal": summary["mean_time_to_goal"]})
+            row = {"checkpoint": name, "steps": steps, "validation_success": validation.get("success_rate"),
+                   "selection_success": summary["success_rate"],
+                   "selection_time_to_goal": summary["mean_time_to_goal"]}
+            if sources:
+                row["averaged_steps"] = sources
+            rows.append(row)
         chosen = choose(scores)
         if chosen != "best":
             _replace_checkpoint(folders[chosen], self.out / "best")
         self.say(f"[select] {chosen} ({read_meta(self.out / 'best')['steps']} transitions) becomes best/")
         return {"episodes": c["select_episodes"], "seed": c["select_seed"], "top": c["select_top"],
-                "chosen": chosen, "candidates": rows}
+                "average": c["select_average"], "chosen": chosen, "candidates": rows}
 
     def say(self, message: str) -> None:
         from tqdm import tqdm

@@ -16,6 +16,7 @@ checkpoint_every: 250000    # latest/ checkpoint period, env transitions
 select_top: 5               # final re-selection: the 5 best-validated checkpoints and latest/ on a third stream
 select_episodes: 1000       # episodes of that stream (toolkit/selection.py; docs/TUNING.md, session 22)
 select_seed: 30000          # its episode i uses seed 30000 + i
+select_average: 0.85        # ... plus the weight average of latest/ and the candidates from 85% of the run on (session 25)
 log_every: 20000            # TensorBoard logging period, env transitions
 world:                      # WorldConfig fields on top of the defaults (robots/obstacles/dynamics from the CLI)
   robots: 3                 # N
