@@ -21,6 +21,7 @@ import numpy as np
 from numba import njit
 
 OWN_FEATURES = 7
+OMEGA = 6  # column of the robot's own angular velocity (rad/s) among its own features
 GOAL_FEATURES = 4
 ROBOT_FEATURES = 5
 OBSTACLE_FEATURES = 4

@@ -125,6 +125,7 @@ class MADDPGPolicy(LearnedPolicy):
 
     def _build(self, checkpoint: Checkpoint) -> Callable[[np.ndarray], np.ndarray]:
         from toolkit.maddpg import MADDPGConfig, build_actor
+        from toolkit.turn_command import TurnCommand
 
         meta = checkpoint.meta
         try:
@@ -134,10 +135,12 @@ class MADDPGPolicy(LearnedPolicy):
             raise CheckpointError(f"checkpoint {checkpoint.path}: meta.json is incomplete ({error})") from None
         load_state_dict_checked(actors, prefixed(checkpoint.model, "actors"), checkpoint.path)
         actors.eval()
+        to_world = TurnCommand(meta["world"]) if config.turn_command else None
 
         def act(obs: np.ndarray) -> np.ndarray:
             with torch.no_grad():
-                return actors(torch.as_tensor(obs, dtype=torch.float32))[0].numpy().astype(np.float64)
+                actions = actors(torch.as_tensor(obs, dtype=torch.float32))[0].numpy().astype(np.float64)
+            return actions if to_world is None else to_world(obs, actions)
 
         return act
 

@@ -82,6 +82,7 @@ from toolkit.dataclass_io import DictConfig
 from toolkit.flat_parameters import FlatParameters
 from toolkit.networks import FRAMES, Entities, SetActor, SetCritic, mlp, read_in_frame, to_body_frame
 from toolkit.rewards import ASSIGNMENT_FREE, SIGNALS, TrainingSignal
+from toolkit.turn_command import TurnCommand
 
 NETWORKS: tuple[str, ...] = ("set", "mlp")
 CRITICS: tuple[str, ...] = ("per-robot", "team")
@@ -90,7 +91,7 @@ CRITICS: tuple[str, ...] = ("per-robot", "team")
 RETIRED_OPTIONS: dict[str, Any] = {"target_noise": 0.0, "target_noise_clip": 0.5, "policy_delay": 1,
                                    "goal_order": "global", "goal_teammate": False, "goal_fine_scale": 0.0,
                                    "effort_weight": 0.0, "shaping_per_robot": False, "reward_scale": 1.0,
-                                   "action_gain": 1.0, "turn_command": False, "alignment_weight": 0.0}
+                                   "action_gain": 1.0, "alignment_weight": 0.0}
 RENAMED_OPTIONS: dict[str, str] = {"shaping_potential": "reward_signal"}
 
 
@@ -107,6 +108,7 @@ class MADDPGConfig(DictConfig):
     batch_size: int = 1024  # *paper*
     network: str = "mlp"  # "mlp" (*paper*: 2-layer MLPs) or "set" (size-agnostic, toolkit/networks.py)
     frame: str = "world"  # networks read offsets/velocities in the "world" frame or the robot's "body" frame
+    turn_command: bool = False  # the torque output is a turn-rate command (toolkit/turn_command.py)
     hidden: int = 128  # units per hidden layer (*paper*: 2-layer MLP, size not given; *ref* 64)
     heads: int = 4  # attention heads of the "set" actor
     actor_lr: float = 1e-3  # Adam (*paper*); *ref* 1e-2
@@ -538,6 +540,9 @@ class MADDPG(nn.Module):
 
 
 # --- the training loop ---------------------------------------------------------------------------
+_TORQUE_OUTPUT = {False: "torques", True: "turn-rate commands"}
+
+
 class MADDPGTrainer:
     """Collects experience from one batched ``World`` and trains ``MADDPG`` on it.
 
@@ -555,6 +560,7 @@ class MADDPGTrainer:
         self.buffer = ReplayBuffer(config.buffer_size, world_config.robots, self.world.obs_dim, self.world.action_dim,
                                    per_robot_rewards=config.per_robot_rewards)
         self.window = NStepWindow(config.n_step, config.gamma, config.num_envs) if config.n_step > 1 else None
+        self.to_world = TurnCommand(world_config) if config.turn_command else None  # actor outputs -> world actions
         self.steps = 0  # environment transitions collected
         self.total_timesteps = 0
         self.obs = self.world.reset()
@@ -607,11 +613,16 @@ class MADDPGTrainer:
         actions = self.agent.act(obs)
         return np.clip(actions + self.noise_std() * self.rng.standard_normal(actions.shape), -1.0, 1.0)
 
+    def world_actions(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """What the world gets for actor-space ``actions`` ``(B, N, A)`` (turn-rate commands become torques)."""
+        return actions if self.to_world is None else self.to_world(obs, actions)
+
     def _step_and_store(self, actions: np.ndarray) -> Any:
-        """Step the world with the raw actions and store the transitions with the training signal's reward
-        (``(B,)`` team, or ``(B, N)`` with per-robot rewards; see ``toolkit/rewards.py``)."""
+        """Step the world with the actor-space actions (``world_actions`` of them) and store the transitions
+        with the training signal's reward (``(B,)`` team, or ``(B, N)`` with per-robot rewards; see
+        ``toolkit/rewards.py``). The buffer keeps the actor-space actions: the critics read those."""
         before = self.signal.before(self.world)
-        result = self.world.step(actions)
+        result = self.world.step(self.world_actions(self.obs, actions))
         rewards = self.signal.rewards(self.world, result.rewards, result.terminated, before)
         if self.window is None:
             self.buffer.add(self.obs, actions, rewards, result.observations, result.terminated)
@@ -657,8 +668,8 @@ class MADDPGTrainer:
                 hook(self)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """Deterministic team action ``(B, N, A)`` (no exploration noise), for evaluation."""
-        return self.agent.act(obs).astype(np.float64)
+        """Deterministic team action ``(B, N, A)`` for the world (no exploration noise), for evaluation."""
+        return self.world_actions(obs, self.agent.act(obs).astype(np.float64))
 
     # checkpoint support
     def model_state(self) -> dict[str, torch.Tensor]:
@@ -708,6 +719,10 @@ class MADDPGTrainer:
         from toolkit.widen import widen_mlp_state
 
         world = parent_meta.get("world") or {}
+        parent_turn_command = bool((parent_meta.get("algo") or {}).get("turn_command", False))
+        if parent_turn_command != self.config.turn_command:
+            raise CheckpointError(f"warm start: the parent's actor outputs {_TORQUE_OUTPUT[parent_turn_command]}, "
+                                  f"this run's {_TORQUE_OUTPUT[self.config.turn_command]} (algo.turn_command)")
         parent = (world.get("robots"), world.get("obstacles"))
         child = (self.world_config.robots, self.world_config.obstacles)
         if self.config.network == "mlp" and parent != child:
