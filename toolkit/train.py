@@ -20,7 +20,8 @@ Evaluation (``toolkit/evaluation.py``) runs with the method's inference safety (
   ``eval_seed + i`` (default 20000 + i); the best validation success rate (ties: shorter time to goal,
   then higher mean return) becomes ``best/``;
 - with ``select_top: k > 0``, a final *re-selection* (``toolkit/selection.py``): the ``k`` best-validated
-  checkpoints (kept in ``candidates/``) and ``latest/`` are evaluated on ``select_episodes`` episodes of
+  checkpoints (kept in ``candidates/``), ``latest/`` and, with ``select_average: share``, the weight average
+  of those saved from ``share`` of the run on (``average/``) are evaluated on ``select_episodes`` episodes of
   ``select_seed + i`` (default 1,000 of 30000 + i) and the winner becomes ``best/``;
 - a final *test* of ``latest/`` and ``best/`` on ``test_episodes`` episodes of ``test_seed + i`` (default
   500 episodes of 10000 + i). Training scenarios come from the run seed's own generator, so neither stream
@@ -514,9 +515,10 @@ class Run:
             shutil.rmtree(self.out / CANDIDATE_DIR / old, ignore_errors=True)
 
     def reselect(self) -> dict[str, Any] | None:
-        """The final re-selection (``toolkit/selection.py``): the candidates, ``best/`` and ``latest/`` on the
-        selection stream; the winner is copied into ``best/``. Returns its record (None when ``select_top``
-        is 0 or nothing was validated)."""
+        """The final re-selection (``toolkit/selection.py``): the candidates, ``best/``, ``latest/`` and (with
+        ``select_average``) the weight average of the late ones in ``average/`` on the selection stream; the
+        winner is copied into ``best/``. Returns its record (None when ``select_top`` is 0 or nothing was
+        validated)."""
         from toolkit.policy import make_policy
 
         c = self.config
