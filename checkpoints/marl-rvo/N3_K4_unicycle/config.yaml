@@ -12,6 +12,7 @@ checkpoint_every: 250000
 select_top: 5
 select_episodes: 1000
 select_seed: 30000
+select_average: 0.85
 log_every: 20000
 world:
   robots: 3
@@ -50,7 +51,8 @@ algo:
   num_envs: 64
   save_replay: false
   torch_threads: 1
-  seed: 2
+  seed: 4
   critic: team
   n_step: 3
   heading_range: 0.1
+  turn_command: true
