@@ -418,8 +418,7 @@ def test_retired_options_load_at_their_only_value_and_are_refused_otherwise() ->
         MADDPGConfig.from_dict({**old, "goal_teammate": True})
     with pytest.raises(ValueError, match="action_gain"):
         MADDPGConfig.from_dict({**old, "action_gain": 1.25})
-    with pytest.raises(ValueError, match="turn_command"):
-        MADDPGConfig.from_dict({**old, "turn_command": True})
+    assert MADDPGConfig.from_dict({**old, "turn_command": True}).turn_command  # restored in session 25
     with pytest.raises(ValueError, match="alignment_weight"):
         MADDPGConfig.from_dict({**old, "alignment_weight": 0.5})
 
