@@ -60,10 +60,12 @@ Design choices (documented here once):
 - As in openai/maddpg, the actor loss adds ``actor_reg * mean(pre_tanh^2)`` so the tanh does not saturate.
 - Update ratio: every ``train_every`` batched world steps, ``updates_per_step`` gradient rounds; one round
   samples one minibatch, updates the critic(s), then the actor(s), then soft-updates every target network.
+- ``turn_command``: the actor's torque output is read as a turn-rate command that a fixed one-step inner loop
+  turns into torque (``toolkit/turn_command.py``); the unicycle recipe uses it since session 25 (docs/TUNING.md).
 - Options that were tried and rejected (TD3 target smoothing and policy delay, per-robot goal ordering,
-  centimetre goal features, an effort penalty, per-robot shaping, a reward scale, an action gain, turn-rate commands) are
-  recorded in
-  ``docs/TUNING.md``; old checkpoints that name them at their defaults still load (``MADDPGConfig.from_dict``).
+  centimetre goal features, an effort penalty, per-robot shaping, a reward scale, an action gain, a turn-alignment
+  term) are recorded in ``docs/TUNING.md``; old checkpoints that name them at their defaults still load
+  (``MADDPGConfig.from_dict``).
 """
 
 from __future__ import annotations
