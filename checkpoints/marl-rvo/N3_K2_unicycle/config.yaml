@@ -9,6 +9,10 @@ eval_seed: 20000
 test_episodes: 500
 test_seed: 10000
 checkpoint_every: 250000
+select_top: 5
+select_episodes: 1000
+select_seed: 30000
+select_average: 0.85
 log_every: 20000
 world:
   robots: 3
@@ -51,6 +55,4 @@ algo:
   critic: team
   n_step: 3
   heading_range: 0.1
-select_top: 5
-select_episodes: 1000
-select_seed: 30000
+  turn_command: true
