@@ -174,8 +174,11 @@ def test_the_average_of_the_late_checkpoints_competes_on_the_stream_and_is_rebui
     scored = [r for r in _rows(out) if r["split"] == "select"]
     assert [r["checkpoint"] for r in scored].count(AVERAGE_NAME) == 1
     assert selection["chosen"] == max(scored, key=_score)["checkpoint"]
-    if selection["chosen"] == AVERAGE_NAME:
-        assert _digest(out / "best" / "model.pt") == _digest(out / AVERAGE_NAME / "model.pt")
+    # best/ holds the winner's networks, the average's or a plain checkpoint's
+    chosen_row = rows[selection["chosen"]]
+    winner = (out / AVERAGE_NAME if selection["chosen"] == AVERAGE_NAME else out / "latest"
+              if chosen_row["steps"] == 960 else out / CANDIDATE_DIR / candidate_name(chosen_row["steps"]))
+    assert _digest(out / "best" / "model.pt") == _digest(winner / "model.pt")
     # a second finish averages the same plain checkpoints again, never an average already in best/ (which,
     # if it won, is scored once, as best/); the same scores choose the same networks
     chosen_model = _digest(out / "best" / "model.pt")

@@ -351,10 +351,7 @@ def average_checkpoints(sources: Sequence[str | Path], target: str | Path) -> Pa
     averaged: dict[str, torch.Tensor] = {}
     for name, tensor in first.model.items():
         if tensor.is_floating_point():
-            total = torch.zeros(tensor.shape, dtype=torch.float64)
-            for checkpoint in loaded:
-                total += checkpoint.model[name].double()
-            averaged[name] = (total / len(loaded)).to(tensor.dtype)
+            averaged[name] = torch.stack([c.model[name].double() for c in loaded]).mean(dim=0).to(tensor.dtype)
         elif all(torch.equal(checkpoint.model[name], tensor) for checkpoint in loaded):
             averaged[name] = tensor
         else:

@@ -79,8 +79,8 @@ from toolkit.selection import (AVERAGE_NAME, CANDIDATE_DIR, CandidatePool, candi
 
 RUN_KEYS: tuple[str, ...] = ("method", "algorithm", "train_safety", "eval_safety", "timesteps", "eval_every",
                              "eval_episodes", "eval_seed", "test_episodes", "test_seed", "checkpoint_every",
-                             "log_every", "select_top", "select_episodes", "select_seed", "select_average", "world", "algo",
-                             "parent")
+                             "log_every", "select_top", "select_episodes", "select_seed", "select_average",
+                             "world", "algo", "parent")
 # The final re-selection (toolkit/selection.py) where a configuration does not set it: off.
 SELECTION_DEFAULTS: dict[str, int | float] = {"select_top": 0, "select_episodes": 1000, "select_seed": 30000,
                                               "select_average": 0.0}
