@@ -97,3 +97,16 @@ def test_an_averaged_checkpoint_is_shipped_with_its_sources_named(tiny_run: Path
     assert f"`average`, the weight average of the checkpoints at {', '.join(f'{s:,}' for s in steps)} transitions" in record
     assert "and their average from 50% of the run on" in record and "success 90.0% there" in record
     assert "Not validated itself (a weight average" in record
+
+
+@pytest.mark.slow
+def test_a_record_says_when_no_average_was_formed(tiny_run: Path, tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    results = json.loads((run / "results.json").read_text())
+    results["selection"]["average"] = 0.85  # averaging was on, but no candidate is an average
+    assert not any(c.get("averaged_steps") for c in results["selection"]["candidates"])
+    (run / "results.json").write_text(json.dumps(results))
+    record = (ship(run, tmp_path / "shipped", say=lambda _: None) / "TRAINING.md").read_text()
+    assert "their average" not in record
+    assert "no average (`select_average`): fewer than two checkpoints from 85% of the run on" in record

@@ -105,9 +105,12 @@ def _selection_lines(results: dict[str, Any]) -> list[str]:
     what = (f"`{chosen['checkpoint']}`, the weight average of the checkpoints at "
             f"{', '.join(f'{steps:,}' for steps in averaged)} transitions," if averaged else
             f"`{chosen['checkpoint']}` at {chosen['steps']:,} transitions,")
-    pool = (f"`best/`, `latest/`, the candidates the run kept (`select_top` {selection['top']})"
-            + (f" and their average from {selection['average']:.0%} of the run on (`select_average`)"
-               if selection.get("average") else ""))
+    averaged_pool = any(c.get("averaged_steps") for c in selection["candidates"])
+    pool = f"`best/`, `latest/`, the candidates the run kept (`select_top` {selection['top']})"
+    if selection.get("average"):
+        pool += (f" and their average from {selection['average']:.0%} of the run on (`select_average`)" if averaged_pool
+                 else f"; no average (`select_average`): fewer than two checkpoints from {selection['average']:.0%} "
+                      "of the run on")
     return [f"- Re-selected among {count} distinct checkpoint{'s' * (count != 1)} ({pool}) on "
             f"{selection['episodes']} episodes of seed {selection['seed']}+i (`toolkit/selection.py`, not the "
             f"held-out test): {what} success {100 * chosen['selection_success']:.1f}% there."]

@@ -8,7 +8,11 @@ eval_episodes: 200
 eval_seed: 20000
 test_episodes: 500
 test_seed: 10000
-checkpoint_every: 250000
+checkpoint_every: 30000000
+select_top: 5
+select_episodes: 1000
+select_seed: 30000
+select_average: 0.85
 log_every: 20000
 world:
   robots: 3
@@ -45,12 +49,10 @@ algo:
   train_every: 1
   updates_per_step: 1
   num_envs: 64
-  save_replay: false
+  save_replay: true
   torch_threads: 1
   seed: 0
   critic: team
   n_step: 3
   heading_range: 0.1
-select_top: 5
-select_episodes: 1000
-select_seed: 30000
+  turn_command: true
