@@ -211,6 +211,9 @@ def test_replay_buffer_wraps_around() -> None:
     assert buffer.rewards.tolist() == [3, 3, 0, 1, 1, 1, 2, 2, 2, 3]  # the oldest two of step 0 overwritten
     sample = buffer.sample(5, torch.Generator().manual_seed(0))
     assert sample.obs.shape == (5, 2, 4) and sample.actions.shape == (5, 2, 3)
+    saved = buffer.state_dict()  # full: what save_replay writes is the size nbytes announces
+    assert buffer.nbytes == sum(t.element_size() * t.nelement() for name, t in saved.items() if name != "position")
+    assert buffer.nbytes == 10 * (2 * 2 * 4 + 2 * 3 + 3) * 4  # obs, next_obs, actions, reward, done, discount
 
 
 def test_trainer_stores_raw_actions_and_terminated_only_and_resets_finished_envs() -> None:

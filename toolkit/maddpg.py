@@ -135,7 +135,7 @@ class MADDPGConfig(DictConfig):
     num_envs: int = 64  # B, environments stepped together by one World
     share_parameters: bool = False  # "mlp": one actor and one critic for all robots (+ robot one-hot)
     critic: str = "per-robot"  # "mlp": "per-robot" Q_n (*paper*, Lowe et al.) or one "team" Q(o, a); "set": team
-    save_replay: bool = False  # write the replay buffer into checkpoints (large) for exact resumes
+    save_replay: bool = False  # write the replay buffer into every latest/ checkpoint (GBs) for exact resumes
     torch_threads: int = 1
     seed: int = 0
 
@@ -362,6 +362,12 @@ class ReplayBuffer:
         index = torch.randint(0, self.size, (batch_size,), generator=generator)
         return Batch(self.obs[index], self.actions[index], self.rewards[index], self.next_obs[index], self.dones[index],
                      self.discounts[index])
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the full buffer (what ``save_replay`` writes once it is full)."""
+        return sum(t.element_size() * t.nelement() for t in (self.obs, self.actions, self.rewards, self.next_obs,
+                                                              self.dones, self.discounts))
 
     def state_dict(self) -> dict[str, torch.Tensor]:
         n = self.size

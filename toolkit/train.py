@@ -727,6 +727,11 @@ def main(argv: list[str] | None = None) -> int:
                 raise SystemExit(f"--init-from: {error}") from None
             run.say(f"warm start from {run.config['parent']['checkpoint']} ({run.config['parent']['key']})")
         run.write_run_files(resumed=args.resume)
+        buffer = getattr(run.trainer, "buffer", None)
+        if getattr(run.trainer.config, "save_replay", False) and buffer is not None:
+            run.say(f"save_replay: the replay buffer (up to {buffer.nbytes / 2 ** 30:.1f} GiB) is written into latest/ "
+                    f"with every checkpoint (checkpoint_every {config['checkpoint_every']:,} transitions); a larger "
+                    "checkpoint_every makes the writes rarer")
         try:
             if not args.finish_only:
                 run.train(None if args.time_limit is None else args.time_limit * 60.0, args.stop_at_success)

@@ -53,5 +53,5 @@ algo:                       # MADDPGConfig (toolkit/maddpg.py)
   train_every: 1            # batched world steps between update rounds
   updates_per_step: 1       # gradient rounds each time
   num_envs: 64              # B, environments stepped together
-  save_replay: false        # no replay buffer in checkpoints (a resume refills it)
+  save_replay: false        # no replay buffer in checkpoints (a resume refills it); true writes it (GBs) with every latest/
   torch_threads: 1          # CPU threads of the updates
