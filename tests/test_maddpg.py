@@ -412,7 +412,7 @@ def test_retired_options_load_at_their_only_value_and_are_refused_otherwise() ->
     old = {"goal_order": "global", "effort_weight": 0.0, "target_noise": 0.0, "policy_delay": 1, "reward_scale": 1.0,
            "shaping_per_robot": False, "goal_fine_scale": 0.0, "target_noise_clip": 0.5, "shaping_potential": "assignment",
            "dense_weight": 1.0, "dense_per_robot": True, "hidden": 64, "turn_command": False,
-           "alignment_weight": 0.0}
+           "alignment_weight": 0.0, "turn_rate_range": 1.0}
     config = MADDPGConfig.from_dict(old)
     assert config.reward_signal == "assignment" and config.network == "mlp"
     with pytest.raises(ValueError, match="goal_order"):
@@ -424,6 +424,8 @@ def test_retired_options_load_at_their_only_value_and_are_refused_otherwise() ->
     assert MADDPGConfig.from_dict({**old, "turn_command": True}).turn_command  # restored in session 25
     with pytest.raises(ValueError, match="alignment_weight"):
         MADDPGConfig.from_dict({**old, "alignment_weight": 0.5})
+    with pytest.raises(ValueError, match="turn_rate_range"):  # retired in session 26
+        MADDPGConfig.from_dict({**old, "turn_command": True, "turn_rate_range": 0.5})
 
 
 # --- size-agnostic networks --------------------------------------------------------------------------

@@ -17,23 +17,21 @@ from toolkit.turn_command import TurnCommand
 torch.set_num_threads(1)
 
 
-@pytest.mark.parametrize("dynamics, rate_range", [("unicycle", 1.0), ("holonomic", 1.0), ("unicycle", 0.4)])
-def test_the_world_reaches_the_commanded_turn_rate_in_one_step_where_the_torque_allows(dynamics: str,
-                                                                                      rate_range: float) -> None:
+@pytest.mark.parametrize("dynamics", ["unicycle", "holonomic"])
+def test_the_world_reaches_the_commanded_turn_rate_in_one_step_where_the_torque_allows(dynamics: str) -> None:
     config = WorldConfig(robots=3, obstacles=0, dynamics=dynamics, safety="none", force_noise_std=0.0)
-    world, command = World(config, num_envs=4, seed=1), TurnCommand(config, rate_range)
+    world, command = World(config, num_envs=4, seed=1), TurnCommand(config)
     obs = world.reset(seed=1)
     gain = config.max_torque / config.inertia * config.dt  # 0.5 rad/s per step at full torque
     rng = np.random.default_rng(0)
     for _ in range(20):
         actions = rng.uniform(-1, 1, (4, 3, world.action_dim))
         omega = obs[..., OMEGA].astype(np.float64)
-        desired = actions[..., -1] * rate_range * config.max_angular_speed
+        desired = actions[..., -1] * config.max_angular_speed
         obs = world.step(command(obs, actions)).observations
         reached = np.clip(desired, omega - gain, omega + gain)  # one step of at most full torque toward it
         assert np.allclose(world.angular_velocities, reached, atol=1e-5)
         assert np.allclose(obs[..., OMEGA], world.angular_velocities, atol=1e-5)
-        assert np.all(np.abs(world.angular_velocities) <= rate_range * config.max_angular_speed + 1e-5)
     # the other action components reach the world unchanged
     actions = rng.uniform(-1, 1, (4, 3, world.action_dim))
     assert np.array_equal(command(obs, actions)[..., :-1], actions[..., :-1])
@@ -66,8 +64,7 @@ def test_the_learner_stores_commands_and_its_policy_maps_them_like_the_checkpoin
            "--timesteps", "320", "--set", "test_episodes=2", "--set", "world.episode_length=20", "--set",
            "checkpoint_every=160", "--set", "hidden=16", "--set", "batch_size=32", "--set", "learning_starts=64",
            "--set", "buffer_size=1000"]
-    assert train.main(["marl-rvo", "--out", str(tmp_path / "cmd"), *cli, "--set", "algo.turn_command=true",
-                       "--set", "algo.turn_rate_range=0.5"]) == 0
+    assert train.main(["marl-rvo", "--out", str(tmp_path / "cmd"), *cli, "--set", "algo.turn_command=true"]) == 0
     checkpoint = load_checkpoint(tmp_path / "cmd" / "latest")
     assert checkpoint.meta["algo"]["turn_command"] is True
     world = World(WorldConfig(robots=3, obstacles=3, dynamics="unicycle"), num_envs=5, seed=4)
@@ -79,7 +76,7 @@ def test_the_learner_stores_commands_and_its_policy_maps_them_like_the_checkpoin
     trainer.load(checkpoint.model, None)
     obs = world.observations()
     commands = trainer.agent.act(obs).astype(np.float64)
-    expected = TurnCommand(world.config, 0.5)(obs, commands)
+    expected = TurnCommand(world.config)(obs, commands)
     assert np.allclose(policy.act(world), expected, atol=1e-6) and np.allclose(trainer.act(obs), expected, atol=1e-6)
     assert not np.allclose(expected[..., 1], commands[..., 1], atol=1e-3)  # the mapping really acts
     # the replay buffer holds the actor-space commands: in [-1, 1], and not the torques the world got
@@ -91,7 +88,7 @@ def test_the_learner_stores_commands_and_its_policy_maps_them_like_the_checkpoin
     trainer.collect()
     stored = trainer.buffer.state_dict()["actions"].numpy()[-8:]  # the step just collected (after the refill)
     assert np.allclose(stored, seen["commands"], atol=1e-6)
-    assert np.allclose(seen["torques"], TurnCommand(trainer.world_config, 0.5)(before, seen["commands"]))
+    assert np.allclose(seen["torques"], TurnCommand(trainer.world_config)(before, seen["commands"]))
     # a torque-actor checkpoint cannot start a turn-command run (its outputs mean something else)
     assert train.main(["marl-rvo", "--out", str(tmp_path / "torque"), *cli]) == 0
     with pytest.raises((CheckpointError, SystemExit), match="turn-rate"):
@@ -102,14 +99,3 @@ def test_the_learner_stores_commands_and_its_policy_maps_them_like_the_checkpoin
 def test_a_model_without_torque_is_refused() -> None:
     with pytest.raises(ValueError, match="dynamics"):
         TurnCommand({"dynamics": "no-such-model"})
-
-
-def test_a_turn_rate_range_needs_turn_commands_and_lies_in_0_1() -> None:
-    assert MADDPGConfig(turn_command=True, turn_rate_range=0.5).turn_rate_range == 0.5
-    with pytest.raises(ValueError, match="needs turn_command"):
-        MADDPGConfig(turn_rate_range=0.5)
-    for bad in (0.0, 1.5):
-        with pytest.raises(ValueError, match="turn_rate_range"):
-            MADDPGConfig(turn_command=True, turn_rate_range=bad)
-        with pytest.raises(ValueError, match="turn_rate_range"):
-            TurnCommand(WorldConfig(dynamics="unicycle"), bad)

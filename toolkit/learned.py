@@ -135,7 +135,7 @@ class MADDPGPolicy(LearnedPolicy):
             raise CheckpointError(f"checkpoint {checkpoint.path}: meta.json is incomplete ({error})") from None
         load_state_dict_checked(actors, prefixed(checkpoint.model, "actors"), checkpoint.path)
         actors.eval()
-        to_world = TurnCommand(meta["world"], config.turn_rate_range) if config.turn_command else None
+        to_world = TurnCommand(meta["world"]) if config.turn_command else None
 
         def act(obs: np.ndarray) -> np.ndarray:
             with torch.no_grad():

@@ -93,7 +93,7 @@ CRITICS: tuple[str, ...] = ("per-robot", "team")
 RETIRED_OPTIONS: dict[str, Any] = {"target_noise": 0.0, "target_noise_clip": 0.5, "policy_delay": 1,
                                    "goal_order": "global", "goal_teammate": False, "goal_fine_scale": 0.0,
                                    "effort_weight": 0.0, "shaping_per_robot": False, "reward_scale": 1.0,
-                                   "action_gain": 1.0, "alignment_weight": 0.0}
+                                   "action_gain": 1.0, "alignment_weight": 0.0, "turn_rate_range": 1.0}
 RENAMED_OPTIONS: dict[str, str] = {"shaping_potential": "reward_signal"}
 
 
@@ -111,7 +111,6 @@ class MADDPGConfig(DictConfig):
     network: str = "mlp"  # "mlp" (*paper*: 2-layer MLPs) or "set" (size-agnostic, toolkit/networks.py)
     frame: str = "world"  # networks read offsets/velocities in the "world" frame or the robot's "body" frame
     turn_command: bool = False  # the torque output is a turn-rate command (toolkit/turn_command.py)
-    turn_rate_range: float = 1.0  # with turn_command: the command spans this share of max_angular_speed
     hidden: int = 128  # units per hidden layer (*paper*: 2-layer MLP, size not given; *ref* 64)
     heads: int = 4  # attention heads of the "set" actor
     actor_lr: float = 1e-3  # Adam (*paper*); *ref* 1e-2
@@ -192,10 +191,6 @@ class MADDPGConfig(DictConfig):
             raise ValueError(f"hidden: must be a multiple of heads ({self.heads}) for the 'set' network, got {self.hidden}")
         if not 0.0 <= self.exploration_fraction <= 1.0:
             raise ValueError(f"exploration_fraction: must lie in [0, 1], got {self.exploration_fraction}")
-        if not 0.0 < self.turn_rate_range <= 1.0:
-            raise ValueError(f"turn_rate_range: must lie in (0, 1], got {self.turn_rate_range}")
-        if self.turn_rate_range != 1.0 and not self.turn_command:
-            raise ValueError("turn_rate_range: limits turn-rate commands; it needs turn_command true")
         if not 0.0 < self.lr_final <= 1.0:
             raise ValueError(f"lr_final: must lie in (0, 1], got {self.lr_final}")
         if not 0.0 <= self.lr_decay_start < 1.0:
@@ -573,7 +568,7 @@ class MADDPGTrainer:
         self.buffer = ReplayBuffer(config.buffer_size, world_config.robots, self.world.obs_dim, self.world.action_dim,
                                    per_robot_rewards=config.per_robot_rewards)
         self.window = NStepWindow(config.n_step, config.gamma, config.num_envs) if config.n_step > 1 else None
-        self.to_world = TurnCommand(world_config, config.turn_rate_range) if config.turn_command else None  # actor outputs -> world actions
+        self.to_world = TurnCommand(world_config) if config.turn_command else None  # actor outputs -> world actions
         self.steps = 0  # environment transitions collected
         self.total_timesteps = 0
         self.obs = self.world.reset()

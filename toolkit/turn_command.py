@@ -25,9 +25,7 @@ TORQUE_LABEL = "torque"
 class TurnCommand:
     """Maps actor outputs ``(B, N, A)`` with a turn-rate command in the torque slot to world actions."""
 
-    def __init__(self, world: WorldConfig | Mapping[str, Any], rate_range: float = 1.0) -> None:
-        if not 0.0 < rate_range <= 1.0:
-            raise ValueError(f"turn_rate_range: must lie in (0, 1], got {rate_range}")
+    def __init__(self, world: WorldConfig | Mapping[str, Any]) -> None:
         config = world if isinstance(world, WorldConfig) else WorldConfig.from_dict(dict(world))
         try:
             labels = DYNAMICS[config.dynamics].action_labels
@@ -37,7 +35,7 @@ class TurnCommand:
             raise ValueError(f"turn_command: dynamics {config.dynamics!r} has no torque action (actions {labels})")
         self.index = labels.index(TORQUE_LABEL)
         self.gain = config.max_torque / config.inertia * config.dt  # rad/s of turn rate per unit torque action
-        self.max_rate = rate_range * config.max_angular_speed  # rad/s of the command at |u| = 1
+        self.max_rate = config.max_angular_speed  # rad/s
 
     def __call__(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """World actions for observations ``(B, N, obs_dim)`` and commands ``(B, N, A)`` in [-1, 1]."""
