@@ -21,6 +21,7 @@ from evaluate.bench_maddpg import measure_update_speed
 from toolkit import rewards
 from toolkit.maddpg import MADDPG, Batch, MADDPGConfig, MADDPGTrainer, ReplayBuffer, member_networks
 from toolkit.policy import make_policy
+from toolkit.networks import SetCritic
 
 torch.set_num_threads(1)
 N, OBS, ACT = 3, 41, 3
@@ -452,6 +453,27 @@ def test_set_networks_are_equivariant_and_invariant_under_relabeling() -> None:
     assert not torch.allclose(q, agent.critics(obs, joint.flip(-1)), atol=1e-5)  # Q does depend on the actions
 
 
+def test_the_set_critic_beside_mlp_actors_is_invariant_to_relabeling_and_runs_at_any_team_size() -> None:
+    """``critic: set`` with the MLP actors: the team value is the size-agnostic ``SetCritic`` (unchanged when
+    robots, with their actions, goals or obstacles are relabeled), and its weights run at N = 3 and N = 5."""
+    robot_order, goal_order, obstacle_order = np.array([2, 0, 3, 1]), np.array([3, 1, 0, 2]), np.array([1, 2, 0])
+    world, other = _relabeled_world(robot_order, goal_order, obstacle_order)
+    torch.manual_seed(0)
+    agent = MADDPG(4, world.obs_dim, 3, MADDPGConfig(hidden=16, share_parameters=True, critic="set"))
+    assert isinstance(agent.critics, SetCritic) and agent.team_critic
+    obs, obs_other = (torch.as_tensor(w.observations()) for w in (world, other))
+    joint = torch.rand(obs.shape[0], 4, 3) * 2 - 1
+    q = agent.critics(obs, joint)
+    assert torch.allclose(q, agent.critics(obs_other, joint[:, robot_order]), atol=1e-5)
+    assert not torch.allclose(q, agent.critics(obs, joint.flip(-1)), atol=1e-5)
+    five = World(WorldConfig(robots=5, obstacles=2), num_envs=3, seed=1)
+    larger = MADDPG(5, five.obs_dim, 3, MADDPGConfig(hidden=16, share_parameters=True, critic="set"))
+    larger.critics.load_state_dict(agent.critics.state_dict())  # the same parameter shapes at another N and K
+    assert larger.critics(torch.as_tensor(five.reset()), torch.zeros(3, 5, 3)).shape == (3,)
+    with pytest.raises(ValueError, match="critic: 'set'"):
+        MADDPGConfig(critic="set", reward_signal="assignment", dense_weight=1.0, dense_per_robot=True)
+
+
 def test_one_set_network_runs_at_any_team_size_and_warm_starts_a_larger_team() -> None:
     small = MADDPGTrainer(MADDPGConfig(network="set", hidden=16, num_envs=2, buffer_size=64), WorldConfig(robots=3, obstacles=3))
     large = MADDPGTrainer(MADDPGConfig(network="set", hidden=16, num_envs=2, buffer_size=64, seed=5),
@@ -464,15 +486,16 @@ def test_one_set_network_runs_at_any_team_size_and_warm_starts_a_larger_team() -
         assert torch.equal(large.model_state()[name], tensor)
 
 
-@pytest.mark.parametrize("network", ["set", "mlp"])
+@pytest.mark.parametrize("network", ["set", "mlp", "mlp+set"])
 def test_team_critic_actor_step_uses_every_robots_action_gradient(network: str) -> None:
-    """One team critic (the set pair, or the MLPs with ``critic: team``) reads every robot's action, and the
-    actor step moves every robot's action along that critic's gradient."""
+    """One team critic (the set pair, the MLPs with ``critic: team``, or the MLP actors with the set critic)
+    reads every robot's action, and the actor step moves every robot's action along that critic's gradient."""
     if network == "set":
         agent = _set_agent()
     else:
         torch.manual_seed(0)
-        agent = MADDPG(4, 7 + 4 * 4 + 5 * 3 + 4 * 3, 3, MADDPGConfig(hidden=16, share_parameters=True, critic="team"))
+        critic = "set" if network == "mlp+set" else "team"
+        agent = MADDPG(4, 7 + 4 * 4 + 5 * 3 + 4 * 3, 3, MADDPGConfig(hidden=16, share_parameters=True, critic=critic))
     world = World(WorldConfig(robots=4, obstacles=3), num_envs=8, seed=2)
     obs = torch.as_tensor(world.reset())
     actions = torch.zeros(8, 4, 3, requires_grad=True)

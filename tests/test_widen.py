@@ -13,15 +13,15 @@ from toolkit.widen import widen_mlp_state
 ACTION_DIM = 3
 
 
-def _agent(robots: int, obstacles: int, seed: int) -> MADDPG:
+def _agent(robots: int, obstacles: int, seed: int, critic: str = "team") -> MADDPG:
     torch.manual_seed(seed)
-    config = MADDPGConfig(critic="team", hidden=16, share_parameters=True)
+    config = MADDPGConfig(critic=critic, hidden=16, share_parameters=True)
     return MADDPG(robots, observation_size(robots, obstacles), ACTION_DIM, config)
 
 
-def _meta(robots: int, obstacles: int) -> dict:
+def _meta(robots: int, obstacles: int, critic: str = "team") -> dict:
     return {"world": {"robots": robots, "obstacles": obstacles}, "action_dim": ACTION_DIM,
-            "algo": MADDPGConfig(critic="team", hidden=16, share_parameters=True).to_dict()}
+            "algo": MADDPGConfig(critic=critic, hidden=16, share_parameters=True).to_dict()}
 
 
 def _project(obs: torch.Tensor, child: tuple[int, int], parent: tuple[int, int]) -> torch.Tensor:
@@ -85,6 +85,21 @@ def test_a_new_robot_starts_as_the_mean_of_the_parents_robots() -> None:
         actions, _ = child.actors(obs)
         for n in range(3):
             torch.testing.assert_close(actions[:, n], parent_agent.actors(_project(obs[:, n:n + 1], (3, 3), (1, 3)))[0][:, 0])
+
+
+def test_the_set_critic_carries_over_unchanged_while_the_mlp_actor_is_widened() -> None:
+    big = _agent(3, 3, seed=0, critic="set")
+    state = widen_mlp_state(big.state_dict(), _meta(3, 3, "set"), (5, 3), _meta(5, 3, "set")["algo"], ACTION_DIM)
+    small = _agent(5, 3, seed=1, critic="set")
+    small.load_state_dict(state)
+    generator = torch.Generator().manual_seed(2)
+    obs = torch.randn(5, 5, observation_size(5, 3), generator=generator)
+    actions = torch.rand(5, 5, ACTION_DIM, generator=generator) * 2 - 1
+    with torch.no_grad():  # the same weights read the five-robot team; the actor computes the parent's function
+        torch.testing.assert_close(small.critics(obs, actions), big.critics(obs, actions))
+        torch.testing.assert_close(small.actors(obs)[0][:, :3], big.actors(_project(obs, (5, 3), (3, 3)))[0])
+    with pytest.raises(ValueError, match="critic"):  # a team MLP critic cannot become a set critic
+        widen_mlp_state(_agent(3, 3, seed=0).state_dict(), _meta(3, 3), (5, 3), _meta(5, 3, "set")["algo"], ACTION_DIM)
 
 
 @pytest.mark.parametrize("change, match", [({"critic": "per_robot"}, "critic"), ({"network": "set"}, "network"),

@@ -87,7 +87,7 @@ from toolkit.rewards import ASSIGNMENT_FREE, SIGNALS, TrainingSignal
 from toolkit.turn_command import TurnCommand
 
 NETWORKS: tuple[str, ...] = ("set", "mlp")
-CRITICS: tuple[str, ...] = ("per-robot", "team")
+CRITICS: tuple[str, ...] = ("per-robot", "team", "set")
 # Options removed after their experiments (docs/TUNING.md) and the value every run used: an old meta.json
 # naming one of them at this value loads; any other value is an error (the run cannot be reproduced).
 RETIRED_OPTIONS: dict[str, Any] = {"target_noise": 0.0, "target_noise_clip": 0.5, "policy_delay": 1,
@@ -134,7 +134,8 @@ class MADDPGConfig(DictConfig):
     updates_per_step: int = 1  # gradient rounds each time
     num_envs: int = 64  # B, environments stepped together by one World
     share_parameters: bool = False  # "mlp": one actor and one critic for all robots (+ robot one-hot)
-    critic: str = "per-robot"  # "mlp": "per-robot" Q_n (*paper*, Lowe et al.) or one "team" Q(o, a); "set": team
+    critic: str = "per-robot"  # "mlp": "per-robot" Q_n (*paper*, Lowe et al.), one "team" MLP Q(o, a) or the
+    # size-agnostic "set" team critic (SetCritic) beside the MLP actors; network "set": always the set critic
     save_replay: bool = False  # write the replay buffer into every latest/ checkpoint (GBs) for exact resumes
     torch_threads: int = 1
     seed: int = 0
@@ -184,9 +185,9 @@ class MADDPGConfig(DictConfig):
             raise ValueError(f"critic: unknown {self.critic!r}; valid: {list(CRITICS)}")
         if self.network == "set" and self.per_robot_rewards:
             raise ValueError("network: 'set' has one team critic; per-robot rewards (dense_per_robot) need 'mlp'")
-        if self.critic == "team" and self.per_robot_rewards:
-            raise ValueError("critic: 'team' is one value of the team reward; per-robot rewards (dense_per_robot) "
-                             "need 'per-robot'")
+        if self.critic in ("team", "set") and self.per_robot_rewards:
+            raise ValueError(f"critic: {self.critic!r} is one value of the team reward; per-robot rewards "
+                             "(dense_per_robot) need 'per-robot'")
         if self.network == "set" and self.hidden % self.heads:
             raise ValueError(f"hidden: must be a multiple of heads ({self.heads}) for the 'set' network, got {self.hidden}")
         if not 0.0 <= self.exploration_fraction <= 1.0:
@@ -200,7 +201,7 @@ class MADDPGConfig(DictConfig):
     def team_critic(self) -> bool:
         """One critic ``Q(o, a)`` of the team reward, whose actor step takes every robot's action from its
         current actor (the ``"set"`` critic, or the ``"mlp"`` one with ``critic: team``)."""
-        return self.network == "set" or self.critic == "team"
+        return self.network == "set" or self.critic in ("team", "set")
 
     @property
     def per_robot_rewards(self) -> bool:
@@ -302,7 +303,7 @@ def build_actor(robots: int, obs_dim: int, action_dim: int, config: MADDPGConfig
 
 
 def build_critic(robots: int, obs_dim: int, action_dim: int, config: MADDPGConfig) -> nn.Module:
-    if config.network == "set":
+    if config.network == "set" or config.critic == "set":
         critic: nn.Module = SetCritic(action_dim, config.hidden)
     elif config.critic == "team":
         critic = TeamCritic(robots, obs_dim, action_dim, config.hidden)

@@ -13,8 +13,8 @@ parent's MLPs carry over once their first-layer columns are mapped onto the chil
   (with ``N_p = 1``, its one constant column, so every robot starts as the single parent robot).
 
 Features of the parent the child lacks (a smaller child) are dropped. Networks the map does not cover (the
-per-robot MLPs, ``critic: per_robot``) and the size-agnostic ``"set"`` networks (which need no map) are refused
-with a message that says so.
+per-robot MLPs, ``critic: per_robot``) and the size-agnostic ``"set"`` actor (which needs no map) are refused
+with a message that says so; the size-agnostic ``critic: set`` beside the MLP actor carries over unchanged.
 """
 
 from __future__ import annotations
@@ -82,19 +82,19 @@ def widen_columns(weight: torch.Tensor, sources: np.ndarray, mean_columns: np.nd
 
 def widen_mlp_state(model: Mapping[str, torch.Tensor], parent_meta: Mapping[str, Any], child: tuple[int, int],
                     child_algo: Mapping[str, Any], action_dim: int) -> dict[str, torch.Tensor]:
-    """The parent's MADDPG state dict with the first layers of the shared actor and the team critic (and
+    """The parent's MADDPG state dict with the first layers of the shared actor and the team MLP critic (and
     their targets) mapped from the parent's ``(N, K)`` to ``child``; every other tensor is unchanged.
 
     ``ValueError`` naming the mismatch when the parent's networks cannot be mapped: other networks than the
     shared MLP actor and the team MLP critic, another width, frame or action size."""
     algo, world = parent_meta.get("algo") or {}, parent_meta.get("world") or {}
     parent = (int(world.get("robots", 0)), int(world.get("obstacles", 0)))
-    for key, needed in (("network", "mlp"), ("share_parameters", True), ("critic", "team")):
+    for key, needed in (("network", ("mlp",)), ("share_parameters", (True,)), ("critic", ("team", "set"))):
         for name, settings in (("parent", algo), ("this run", child_algo)):
-            if settings.get(key) != needed:
-                raise ValueError(f"widening MLPs from {parent} to {child} robots/obstacles needs {key}: {needed!r}; "
-                                 f"the {name} has {settings.get(key)!r}")
-    for key in ("hidden", "frame"):
+            if settings.get(key) not in needed:
+                raise ValueError(f"widening MLPs from {parent} to {child} robots/obstacles needs {key}: "
+                                 f"{' or '.join(map(repr, needed))}; the {name} has {settings.get(key)!r}")
+    for key in ("hidden", "frame", "critic"):
         if algo.get(key) != child_algo.get(key):
             raise ValueError(f"the parent's {key} is {algo.get(key)!r}, this run's {child_algo.get(key)!r}")
     if parent_meta.get("action_dim") != action_dim:
@@ -104,7 +104,9 @@ def widen_mlp_state(model: Mapping[str, torch.Tensor], parent_meta: Mapping[str,
     one_hot = obs_p + np.arange(n_p)
     actor = (actor_sources(parent, child), one_hot, obs_p + n_p)  # sources, one-hot columns, parent input width
     critic = (critic_sources(parent, child, action_dim), None, n_p * (obs_p + action_dim))
-    maps = {**dict.fromkeys(ACTOR_FIRST_LAYERS, actor), **dict.fromkeys(CRITIC_FIRST_LAYERS, critic)}
+    maps = dict.fromkeys(ACTOR_FIRST_LAYERS, actor)
+    if algo.get("critic") == "team":  # the "set" critic's weights do not depend on N or K
+        maps.update(dict.fromkeys(CRITIC_FIRST_LAYERS, critic))
     state = dict(model)
     for name, (sources, mean_columns, expected) in maps.items():
         if name not in state:
