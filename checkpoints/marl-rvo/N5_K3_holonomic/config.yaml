@@ -2,13 +2,13 @@ method: marl-rvo
 algorithm: maddpg
 train_safety: sigmoid
 eval_safety: min
-timesteps: 20000000
+timesteps: 30000000
 eval_every: 250000
 eval_episodes: 200
 eval_seed: 20000
 test_episodes: 500
 test_seed: 10000
-checkpoint_every: 30000000
+checkpoint_every: 250000
 select_top: 5
 select_episodes: 1000
 select_seed: 30000
@@ -38,7 +38,7 @@ algo:
   tau: 0.01
   grad_clip: 0.5
   actor_reg: 0.3
-  reward_signal: nearest
+  reward_signal: chamfer
   shaping_weight: 1.0
   dense_weight: 1.0
   shaping_precision: 3.0
@@ -49,7 +49,7 @@ algo:
   train_every: 1
   updates_per_step: 1
   num_envs: 64
-  save_replay: true
+  save_replay: false
   torch_threads: 1
   seed: 1
   critic: team
