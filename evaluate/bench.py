@@ -206,7 +206,9 @@ def maddpg_variants() -> dict[str, Any]:
     ``paper``: the paper's network (2-layer MLPs, hidden 128, one per robot, batch 1024); ``yaml``: the
     ``marl-rvo`` YAML's defaults (one shared MLP with a robot one-hot, hidden 64, batch 256, per-robot
     critics); ``shipped``: the YAML with the shipped checkpoints' flags (one team critic, 3-step targets);
-    ``set``: the shipped flags with the size-agnostic set networks at hidden 32 (the set-network runs').
+    ``set``: the shipped flags with the size-agnostic set networks at hidden 32 (the set-network runs');
+    ``set_critic``: the shipped flags with the set critic beside the MLP actors (``critic: set``, the shipped
+    N = 5 recipe since session 27).
     """
     from toolkit.maddpg import MADDPGConfig
     from toolkit.train import load_config
@@ -216,7 +218,8 @@ def maddpg_variants() -> dict[str, Any]:
     return {"paper": MADDPGConfig(hidden=128, batch_size=1024),
             "yaml": MADDPGConfig.from_dict(yaml),
             "shipped": MADDPGConfig.from_dict(shipped),
-            "set": MADDPGConfig.from_dict({**shipped, "network": "set", "hidden": 32})}
+            "set": MADDPGConfig.from_dict({**shipped, "network": "set", "hidden": 32}),
+            "set_critic": MADDPGConfig.from_dict({**shipped, "critic": "set"})}
 
 
 def maddpg_updates(seconds: float) -> dict[str, dict[str, float]]:
@@ -230,11 +233,11 @@ def maddpg_updates(seconds: float) -> dict[str, dict[str, float]]:
 
 
 def maddpg_training(seconds: float) -> dict[str, dict[str, float]]:
-    """Training env-steps/s of MARL+RVO (sigmoid world, updates running) with the ``yaml`` and ``shipped``
-    configurations of ``maddpg_variants``."""
+    """Training env-steps/s of MARL+RVO (sigmoid world, updates running) with the ``yaml``, ``shipped`` and
+    ``set_critic`` configurations of ``maddpg_variants``."""
     from evaluate.bench_maddpg import measure_training_speed
 
-    variants = {name: config for name, config in maddpg_variants().items() if name in ("yaml", "shipped")}
+    variants = {name: config for name, config in maddpg_variants().items() if name in ("yaml", "shipped", "set_critic")}
     return {f"N{n}_K3": {name: measure_training_speed(n, 3, "sigmoid", seconds=seconds, config=config)["env_steps_per_s"]
                          for name, config in variants.items()} for n in (3, 5)}
 

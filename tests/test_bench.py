@@ -35,9 +35,9 @@ def test_maddpg_sections_measure_both_team_sizes(tmp_path) -> None:
     main(["--seconds", "0.05", "--only", "maddpg_updates_per_s,maddpg_training_env_steps_per_s", "--json", str(path)])
     results = json.loads(path.read_text())
     assert set(results["maddpg_updates_per_s"]) == {"N3", "N5"}
-    assert set(results["maddpg_updates_per_s"]["N5"]) == {"paper", "yaml", "shipped", "set"}
+    assert set(results["maddpg_updates_per_s"]["N5"]) == {"paper", "yaml", "shipped", "set", "set_critic"}
     assert set(results["maddpg_training_env_steps_per_s"]) == {"N3_K3", "N5_K3"}
-    assert all(set(v) == {"yaml", "shipped"} and min(v.values()) > 0
+    assert all(set(v) == {"yaml", "shipped", "set_critic"} and min(v.values()) > 0
                for v in results["maddpg_training_env_steps_per_s"].values())
 
 
