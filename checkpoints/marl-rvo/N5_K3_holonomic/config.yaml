@@ -2,7 +2,7 @@ method: marl-rvo
 algorithm: maddpg
 train_safety: sigmoid
 eval_safety: min
-timesteps: 30000000
+timesteps: 100000000
 eval_every: 250000
 eval_episodes: 200
 eval_seed: 20000
@@ -33,18 +33,18 @@ algo:
   heads: 4
   actor_lr: 0.001
   critic_lr: 0.001
-  lr_final: 0.1
-  lr_decay_start: 0.5
+  lr_final: 1.0
+  lr_decay_start: 0.0
   tau: 0.01
   grad_clip: 0.5
   actor_reg: 0.3
-  reward_signal: chamfer
+  reward_signal: nearest
   shaping_weight: 1.0
   dense_weight: 1.0
-  shaping_precision: 3.0
+  shaping_precision: 1.0
   noise_start: 0.3
   noise_end: 0.15
-  exploration_fraction: 0.06666666666666667
+  exploration_fraction: 0.02
   learning_starts: 25600
   train_every: 1
   updates_per_step: 1
@@ -52,14 +52,5 @@ algo:
   save_replay: false
   torch_threads: 1
   seed: 1
-  critic: team
+  critic: set
   n_step: 3
-parent:
-  checkpoint: checkpoints/marl-rvo/N4_K3_holonomic
-  method: marl-rvo
-  key: N4_K3_holonomic
-  steps: 25000000
-  wall_time_s: 2514.377
-  chain_wall_time_s: 2974.859
-  files:
-    model.pt: c52f8bbfb3e83a05be8c6161c08c7ee1d420178a3b9f611938a9351ff1ec311a
