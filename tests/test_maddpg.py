@@ -364,27 +364,10 @@ def test_no_marl_rvo_reward_term_changes_when_goals_and_robots_are_relabeled() -
     assert np.allclose(rewards.nearest_terms(world, 1.0).sum(1), rewards.nearest_terms(other, 1.0).sum(1))
 
 
-def test_chamfer_signal_is_both_sides_nearest_costs_and_relabeling_invariant() -> None:
-    world, other = _relabeled_world(np.array([2, 0, 3, 1]), np.array([3, 1, 0, 2]), np.array([1, 2, 0]))
-    terms = rewards.chamfer_terms(world)
-    cost = world.goal_distances() + world.heading_distances()  # (B, robots, goals)
-    by_goal = [min(cost[0, i, j] for i in range(4)) for j in range(4)]
-    by_robot = [min(cost[0, i, j] for j in range(4)) for i in range(4)]
-    assert terms.shape == (6, 8) and np.allclose(-terms[0], by_goal + by_robot)
-    assert np.allclose(terms.sum(1), rewards.chamfer_terms(other).sum(1))  # no label enters it
-    assert np.allclose(rewards.potential(world, "chamfer", 1.0), rewards.potential(other, "chamfer", 1.0))
-    assert MADDPGConfig(reward_signal="chamfer", dense_weight=1.0).assignment_free
-    # a robot that is no goal's nearest: only the chamfer sum rewards moving it toward its own nearest goal
-    idle = next(i for i in range(4) if i not in cost[0].argmin(axis=0))
-    goal = cost[0, idle].argmin()
-    s = world.scenario()
-    starts = s.starts.copy()
-    starts[0, idle] += 0.2 * (s.goals[0, goal, :2] - starts[0, idle])  # goals: (x, y, heading)
-    moved = World(world.config, num_envs=6, seed=11)
-    moved.reset(scenarios=Scenario(starts, s.start_headings, s.goals, s.obstacle_centres, s.obstacle_radii))
-    assert (rewards.pair_costs(moved)[0].argmin(axis=0) == cost[0].argmin(axis=0)).all()  # still no goal's nearest
-    assert np.isclose(rewards.potential(moved, "nearest")[0], rewards.potential(world, "nearest")[0])
-    assert rewards.potential(moved, "chamfer")[0] > rewards.potential(world, "chamfer")[0]
+def test_the_retired_chamfer_signal_is_refused_by_name() -> None:
+    with pytest.raises(ValueError, match="'chamfer' was removed"):  # sessions 6 and 27: no help at N = 3 or N = 5
+        MADDPGConfig(reward_signal="chamfer", dense_weight=1.0)
+    assert "chamfer" not in rewards.TERMS
 
 
 def test_the_heading_gate_keeps_the_metric_at_the_goal_and_drops_the_heading_far_from_it() -> None:

@@ -83,7 +83,7 @@ from toolkit import flat_parameters
 from toolkit.dataclass_io import DictConfig
 from toolkit.flat_parameters import FlatParameters
 from toolkit.networks import FRAMES, Entities, SetActor, SetCritic, mlp, read_in_frame, to_body_frame
-from toolkit.rewards import ASSIGNMENT_FREE, SIGNALS, TrainingSignal
+from toolkit.rewards import ASSIGNMENT_FREE, RETIRED_SIGNALS, SIGNALS, TrainingSignal
 from toolkit.turn_command import TurnCommand
 
 NETWORKS: tuple[str, ...] = ("set", "mlp")
@@ -120,7 +120,7 @@ class MADDPGConfig(DictConfig):
     tau: float = 0.01  # soft target update, *ref*
     grad_clip: float = 0.5  # max gradient norm per network, *ref*
     actor_reg: float = 1e-3  # weight of mean(pre_tanh^2) in the actor loss, *ref*
-    reward_signal: str = "nearest"  # terms of toolkit/rewards.py: "nearest", "chamfer" (assignment-free), "assignment"
+    reward_signal: str = "nearest"  # terms of toolkit/rewards.py: "nearest" (assignment-free), "assignment"
     shaping_weight: float = 0.0  # potential-based shaping on reward_signal's potential; 0 = off
     dense_weight: float = 0.0  # NOT potential-based: + dense_weight * reward_signal's terms of s' per step
     shaping_precision: float = 0.0  # weight of the near-goal well in the signal (toolkit/rewards.py)
@@ -176,6 +176,9 @@ class MADDPGConfig(DictConfig):
             raise ValueError(f"frame: unknown {self.frame!r}; valid: {list(FRAMES)}")
         if self.network not in NETWORKS:
             raise ValueError(f"network: unknown {self.network!r}; valid: {list(NETWORKS)}")
+        if self.reward_signal in RETIRED_SIGNALS:
+            raise ValueError(f"reward_signal: {self.reward_signal!r} was removed after its experiments (docs/TUNING.md); "
+                             f"valid: {list(SIGNALS)}")
         if self.reward_signal not in SIGNALS:
             raise ValueError(f"reward_signal: unknown {self.reward_signal!r}; valid: {list(SIGNALS)}")
         if self.dense_per_robot and self.reward_signal != "assignment":

@@ -10,9 +10,9 @@ Two families, and a clear line between them:
   every goal has a robot on it, which with ``N = M`` robots means a perfect matching, so the optimum is
   the paper's task; a robot gains from approaching goal ``j`` only while it is ``j``'s nearest robot,
   which is the credit structure of MPE's ``simple_spread`` (sum over landmarks of the nearest agent's
-  distance), the setting the paper's MADDPG descends from. ``"chamfer"`` adds the mirror sum, over robots,
-  of each robot's cost to its own best goal (the symmetric Chamfer distance between the robot and goal
-  sets): still a min on each side and no matching, it also pulls a robot that is no goal's nearest.
+  distance), the setting the paper's MADDPG descends from. (A ``"chamfer"`` signal, which added each
+  robot's cost to its own best goal, was removed after it did not help at N = 3 or N = 5: docs/TUNING.md,
+  sessions 6 and 27.)
 - **Assignment-based** (``"assignment"``, *not* the paper's): the coverage metric summed along the best
   robot-to-goal permutation, optionally split per robot (critic ``n`` gets robot ``n``'s share). Kept for
   the ``marl-rvo-assigned`` ablation, which shows what an assignment in the training signal buys.
@@ -34,8 +34,9 @@ import numpy as np
 
 from envs.world import World
 
-SIGNALS: tuple[str, ...] = ("nearest", "chamfer", "assignment")
-ASSIGNMENT_FREE: tuple[str, ...] = ("nearest", "chamfer")
+SIGNALS: tuple[str, ...] = ("nearest", "assignment")
+ASSIGNMENT_FREE: tuple[str, ...] = ("nearest",)
+RETIRED_SIGNALS: tuple[str, ...] = ("chamfer",)  # removed after their experiments (docs/TUNING.md)
 
 
 def _well(cost: np.ndarray, precision: float, epsilon: float) -> np.ndarray:
@@ -62,14 +63,6 @@ def nearest_terms(world: World, precision: float = 0.0, heading_range: float = 0
     return -_well(goal_costs(world, heading_range), precision, world.config.coverage_threshold)
 
 
-def chamfer_terms(world: World, precision: float = 0.0, heading_range: float = 0.0) -> np.ndarray:
-    """The goal-side terms of ``nearest_terms`` and minus each robot's cost to its best goal, ``(B, M + N)``;
-    assignment-free and relabeling-invariant."""
-    cost = pair_costs(world, heading_range)
-    return -_well(np.concatenate([cost.min(axis=1), cost.min(axis=2)], axis=1), precision,
-                  world.config.coverage_threshold)
-
-
 _PERMUTATIONS: dict[int, np.ndarray] = {}
 
 
@@ -86,8 +79,7 @@ def assignment_terms(world: World, precision: float = 0.0, heading_range: float 
     return -pair[np.arange(pair.shape[0]), best]
 
 
-TERMS: dict[str, Callable[..., np.ndarray]] = {"nearest": nearest_terms, "chamfer": chamfer_terms,
-                                               "assignment": assignment_terms}
+TERMS: dict[str, Callable[..., np.ndarray]] = {"nearest": nearest_terms, "assignment": assignment_terms}
 
 
 def potential(world: World, signal: str, precision: float = 0.0, heading_range: float = 0.0) -> np.ndarray:
