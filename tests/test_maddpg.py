@@ -429,7 +429,14 @@ def test_set_networks_are_equivariant_and_invariant_under_relabeling() -> None:
     actions_other, _ = agent.actors(obs_other)
     assert torch.allclose(actions[:, robot_order], actions_other, atol=1e-5)
     assert actions.std(dim=1).mean() > 1e-3  # not a constant: robots act differently
-    joint = torch.rand(obs.shape[0], 4, 3) * 2 - 1
+    _assert_team_value_is_relabeling_invariant(agent, obs, obs_other, robot_order)
+
+
+def _assert_team_value_is_relabeling_invariant(agent: MADDPG, obs: torch.Tensor, obs_other: torch.Tensor,
+                                               robot_order: np.ndarray) -> None:
+    """The team ``Q`` of the relabeled scene (robots permuted with their actions) equals the original's and
+    depends on the actions."""
+    joint = torch.rand(obs.shape[0], obs.shape[1], 3) * 2 - 1
     q = agent.critics(obs, joint)
     assert q.shape == (obs.shape[0],)
     assert torch.allclose(q, agent.critics(obs_other, joint[:, robot_order]), atol=1e-5)
@@ -445,10 +452,7 @@ def test_the_set_critic_beside_mlp_actors_is_invariant_to_relabeling_and_runs_at
     agent = MADDPG(4, world.obs_dim, 3, MADDPGConfig(hidden=16, share_parameters=True, critic="set"))
     assert isinstance(agent.critics, SetCritic) and agent.team_critic
     obs, obs_other = (torch.as_tensor(w.observations()) for w in (world, other))
-    joint = torch.rand(obs.shape[0], 4, 3) * 2 - 1
-    q = agent.critics(obs, joint)
-    assert torch.allclose(q, agent.critics(obs_other, joint[:, robot_order]), atol=1e-5)
-    assert not torch.allclose(q, agent.critics(obs, joint.flip(-1)), atol=1e-5)
+    _assert_team_value_is_relabeling_invariant(agent, obs, obs_other, robot_order)
     five = World(WorldConfig(robots=5, obstacles=2), num_envs=3, seed=1)
     larger = MADDPG(5, five.obs_dim, 3, MADDPGConfig(hidden=16, share_parameters=True, critic="set"))
     larger.critics.load_state_dict(agent.critics.state_dict())  # the same parameter shapes at another N and K

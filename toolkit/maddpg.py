@@ -186,11 +186,10 @@ class MADDPGConfig(DictConfig):
                              "team reward, the same for every robot)")
         if self.critic not in CRITICS:
             raise ValueError(f"critic: unknown {self.critic!r}; valid: {list(CRITICS)}")
-        if self.network == "set" and self.per_robot_rewards:
-            raise ValueError("network: 'set' has one team critic; per-robot rewards (dense_per_robot) need 'mlp'")
-        if self.critic in ("team", "set") and self.per_robot_rewards:
-            raise ValueError(f"critic: {self.critic!r} is one value of the team reward; per-robot rewards "
-                             "(dense_per_robot) need 'per-robot'")
+        if self.team_critic and self.per_robot_rewards:
+            which = "network: 'set'" if self.network == "set" else f"critic: {self.critic!r}"
+            raise ValueError(f"{which} has one value of the team reward; per-robot rewards (dense_per_robot) need "
+                             "network 'mlp' with critic 'per-robot'")
         if self.network == "set" and self.hidden % self.heads:
             raise ValueError(f"hidden: must be a multiple of heads ({self.heads}) for the 'set' network, got {self.hidden}")
         if not 0.0 <= self.exploration_fraction <= 1.0:
@@ -201,10 +200,15 @@ class MADDPGConfig(DictConfig):
             raise ValueError(f"lr_decay_start: must lie in [0, 1), got {self.lr_decay_start}")
 
     @property
+    def set_critic(self) -> bool:
+        """Whether the critic is the size-agnostic ``SetCritic`` (the ``"set"`` network's, or ``critic: set``)."""
+        return self.network == "set" or self.critic == "set"
+
+    @property
     def team_critic(self) -> bool:
         """One critic ``Q(o, a)`` of the team reward, whose actor step takes every robot's action from its
         current actor (the ``"set"`` critic, or the ``"mlp"`` one with ``critic: team``)."""
-        return self.network == "set" or self.critic in ("team", "set")
+        return self.set_critic or self.critic == "team"
 
     @property
     def per_robot_rewards(self) -> bool:
@@ -306,7 +310,7 @@ def build_actor(robots: int, obs_dim: int, action_dim: int, config: MADDPGConfig
 
 
 def build_critic(robots: int, obs_dim: int, action_dim: int, config: MADDPGConfig) -> nn.Module:
-    if config.network == "set" or config.critic == "set":
+    if config.set_critic:
         critic: nn.Module = SetCritic(action_dim, config.hidden)
     elif config.critic == "team":
         critic = TeamCritic(robots, obs_dim, action_dim, config.hidden)
