@@ -69,7 +69,7 @@ LEARNED_PINNED = {
     ("marl-rvo", 3, 4, "holonomic"): (0, 95, 4575),
     ("marl-rvo", 3, 4, "unicycle"): (0, 97, 8897),
     ("marl-rvo", 4, 3, "holonomic"): (0, 98, 4025),
-    ("marl-rvo", 5, 3, "holonomic"): (0, 84, 8162),
+    ("marl-rvo", 5, 3, "holonomic"): (0, 98, 4098),
     ("marl-rvo-assigned", 3, 2, "holonomic"): (0, 62, 13688),
     ("marl-rvo-assigned", 3, 3, "holonomic"): (0, 93, 5343),
     ("marl-rvo-assigned", 3, 3, "unicycle"): (0, 0, 30000),
