@@ -55,7 +55,7 @@ LEARNED_PINNED = {
     ("cppo", 3, 3, "unicycle"): (0, 0, 30000),
     ("cppo", 3, 4, "holonomic"): (0, 90, 6489),
     ("marl", 3, 3, "holonomic"): (111, 32, 3299),
-    ("marl", 4, 3, "holonomic"): (196, 7, 7434),
+    ("marl", 4, 3, "holonomic"): (135, 25, 3232),
     ("marl", 5, 3, "holonomic"): (220, 12, 5181),
     ("marl-assigned", 3, 2, "holonomic"): (178, 0, 30000),
     ("marl-assigned", 3, 3, "holonomic"): (213, 2, 28001),
