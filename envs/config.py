@@ -55,8 +55,6 @@ class RewardConfig:
     - ``r_r = -max_j D_c(robot nearest to goal j, goal j)``: the same goal-wise worst heading error,
       ``D_c = 1 - cos(theta_i - theta_j)`` (cosine distance, in [0, 2]).
     - ``r_C = -(number of robots whose velocity the safety layer changed this step)``.
-    - ``r_w = -sum_i (omega_i / max_angular_speed)^2`` (ours, off by default): the team's turning after the
-      step, for robots that learn to spin in place of steering (docs/TUNING.md, session 29).
     The coefficients are not given in the paper; ours weigh position first, heading second and make a
     projection cost about as much as 5 cm of distance.
     Sparse terms (paper Eq. maxreward): ``+success_bonus`` on the step all goals become covered,
@@ -67,7 +65,6 @@ class RewardConfig:
     distance_weight: float = 1.0
     heading_weight: float = 0.2
     projection_weight: float = 0.05
-    turn_weight: float = 0.0
     sparse: bool = False
     success_bonus: float = 10.0
     collision_penalty: float = 10.0

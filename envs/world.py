@@ -208,9 +208,6 @@ class World:
         w = self.config.reward
         reward = (w.distance_weight * self._terms.distance_term + w.heading_weight * self._terms.heading_term
                   - w.projection_weight * projected.sum(axis=1))
-        if w.turn_weight:
-            turning = self.angular_velocities / self.config.max_angular_speed  # (B, N), in [-1, 1]
-            reward = reward - w.turn_weight * (turning ** 2).sum(axis=1)
         if w.sparse:
             reward = reward + w.success_bonus * success - w.collision_penalty * (new_contacts > 0)
         return reward

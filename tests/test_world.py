@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from envs.config import SAFETY_MODES, RewardConfig, WorldConfig
+from envs.config import SAFETY_MODES, WorldConfig
 from envs.dynamics import DYNAMICS
 from envs.scenario import Scenario, sample_scenarios
 from envs.world import World
@@ -220,17 +220,6 @@ def test_reward_terms_on_a_hand_made_state() -> None:
     # goal 0: nearest robot 1 at 0 m (heading error 1 - cos(pi/2) = 1); goal 1: nearest robot 0 at 0.9 m (error 0)
     expected = -w.distance_weight * 0.9 - w.heading_weight * 1.0 - w.projection_weight * 1
     assert math.isclose(reward[0], expected, rel_tol=1e-12)
-
-
-def test_turn_term_charges_the_teams_squared_turn_rate() -> None:
-    config = WorldConfig(robots=2, obstacles=0, reward=RewardConfig(turn_weight=0.5))
-    world = World(config, num_envs=1, seed=0)
-    world.reset(scenarios=one_scenario([[-0.5, 0], [0.5, 0]], [[0.0, 0.5, 0.0], [0.0, -0.5, 0.0]], []))
-    place(world, [[0.0, 0.4], [0.0, 0.5]], [0.0, math.pi / 2])
-    none = (np.zeros((1, 2), dtype=bool), np.zeros(1, dtype=int), np.zeros(1, dtype=bool))
-    still = world.rewards(*none)[0]
-    world.angular_velocities[:] = [[config.max_angular_speed, -0.5 * config.max_angular_speed]]
-    assert math.isclose(world.rewards(*none)[0], still - 0.5 * (1.0 + 0.25), rel_tol=1e-12)
 
 
 def test_success_terminates_and_length_truncates() -> None:
