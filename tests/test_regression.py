@@ -56,7 +56,7 @@ LEARNED_PINNED = {
     ("cppo", 3, 4, "holonomic"): (0, 90, 6489),
     ("marl", 3, 3, "holonomic"): (111, 32, 3299),
     ("marl", 4, 3, "holonomic"): (135, 25, 3232),
-    ("marl", 5, 3, "holonomic"): (220, 12, 5181),
+    ("marl", 5, 3, "holonomic"): (212, 15, 3824),
     ("marl-assigned", 3, 2, "holonomic"): (178, 0, 30000),
     ("marl-assigned", 3, 3, "holonomic"): (213, 2, 28001),
     ("marl-assigned", 3, 4, "holonomic"): (256, 0, 30000),
