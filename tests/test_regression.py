@@ -66,7 +66,7 @@ LEARNED_PINNED = {
     ("marl-rvo", 3, 2, "unicycle"): (0, 94, 8569),
     ("marl-rvo", 3, 3, "holonomic"): (0, 99, 3301),
     ("marl-rvo", 3, 3, "unicycle"): (0, 97, 8405),
-    ("marl-rvo", 3, 4, "holonomic"): (0, 95, 4575),
+    ("marl-rvo", 3, 4, "holonomic"): (0, 100, 3218),
     ("marl-rvo", 3, 4, "unicycle"): (0, 97, 8897),
     ("marl-rvo", 4, 3, "holonomic"): (0, 98, 4025),
     ("marl-rvo", 5, 3, "holonomic"): (0, 98, 4098),
