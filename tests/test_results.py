@@ -387,3 +387,47 @@ def test_every_result_file_names_the_cpu_that_produced_it(tree: Path) -> None:
     baseline = (tree / "results" / "baselines" / "rvo_gap_N5_K3.json").as_posix()
     assert f"| `{baseline}` | {res.loading.UNKNOWN_CPU} |" in commands
     assert "`machine.cpu`" not in commands and "machine" not in render(tree).split("All measurements")[1]
+
+
+def _training_record(results_dir: Path, robots: int, seed: int, minutes_to_90: float) -> None:
+    """A MARL+RVO run record (config.yaml, evaluations.csv) that first validates at 90% after ``minutes_to_90``."""
+    folder = results_dir / "training" / f"marl-rvo_N{robots}_K3_holonomic_s{seed}"
+    folder.mkdir(parents=True)
+    (folder / "config.yaml").write_text(f"method: marl-rvo\nworld: {{robots: {robots}, obstacles: 3}}\n"
+                                        f"algo: {{seed: {seed}}}\n")
+    rows = ["step,wall_time_s,split,checkpoint,episodes,success_rate,mean_time_to_goal,mean_return"]
+    for step, minutes, success in ((1000, minutes_to_90 / 2, 0.5), (2000, minutes_to_90, 0.9),
+                                   (3000, 60.0, 0.97), (3000, 60.0, 0.2)):
+        split = "val" if success != 0.2 else "test"
+        rows.append(f"{step},{minutes * 60},{split},current,200,{success},3.0,-20.0")
+    (folder / "evaluations.csv").write_text("\n".join(rows) + "\n")
+
+
+def test_training_time_growth_is_judged_on_the_time_to_90_percent_not_the_budget(tree: Path) -> None:
+    """Every shipped run used the whole 60-min budget; only the minutes to a 90% validation rate can show growth."""
+    for robots, seed, minutes in ((3, 0, 10.0), (4, 1, 16.0), (5, 2, 30.0)):
+        folder = tree / "checkpoints" / "marl-rvo" / f"N{robots}_K3_holonomic"
+        write(folder / "meta.json", {"method": "marl-rvo", "seed": seed, "steps": 3000, "wall_time_s": 3600.0})
+        write(folder / "results.json", {"steps": 3000, "wall_time_s": 3600.0,
+                                        "test_best": {"success_rate": 0.97, "episodes": 500}})
+        _training_record(tree / "results", robots, seed, minutes)
+
+    def growth() -> res.Claim:
+        return {c.key: c for c in res.claims(res.load_results(tree / "results", tree / "checkpoints"))}[
+            "training_time_growth"]
+
+    claim = growth()
+    assert claim.verdict == "holds", claim.evidence  # 16 / 10 = 1.6 and 30 / 16 = 1.88, both >= 1.5
+    assert "N=3 10.0, N=4 16.0, N=5 30.0; ratios 1.60, 1.88" in claim.evidence[0]
+    # a run that reaches 90% sooner at N = 5 refutes it; the wall-time budget (3600 s each) never enters
+    record = tree / "results" / "training" / "marl-rvo_N5_K3_holonomic_s2"
+    (record / "evaluations.csv").write_text((record / "evaluations.csv").read_text().replace("1800.0", "1200.0"))
+    claim = growth()
+    assert claim.verdict == "does not hold" and "ratios 1.60, 1.25" in claim.evidence[0]
+    # without N = 5's record the claim has two robot counts: not measured, and the missing record is named
+    for path in record.iterdir():
+        path.unlink()
+    record.rmdir()
+    claim = growth()
+    assert claim.verdict == "not measured"
+    assert "N5_K3_holonomic: left out (no training record marl-rvo_N5_K3_holonomic_s2" in claim.evidence[0]

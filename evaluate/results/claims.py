@@ -14,8 +14,11 @@ the paper's methods: reference rows (the oracle, variants of a baseline) and abl
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Iterable
 
+from evaluate.figures.runs import load_run
+from evaluate.figures.training_time import convergence
 from evaluate.results.formatting import name, ordered, pct
 from evaluate.results.loading import ConfigResults, Measurement, Results, ordered_configs
 from toolkit.methods import ConfigKey, paper_methods
@@ -55,6 +58,20 @@ def _overall(outcomes: list[bool | str]) -> str:
     if "does not hold" in verdicts:
         return "does not hold"
     return "holds" if all(v == "holds" for v in verdicts) else "inconclusive"
+
+
+def _minutes_to_target(record_dir: Path) -> float | str:
+    """Training minutes (warm starts: with their parents') until the run in ``record_dir`` first reached a
+    ``TARGET_SUCCESS`` validation success rate, or why that is not known."""
+    if not (record_dir / "evaluations.csv").is_file():
+        return f"no training record {record_dir.name} with an evaluations.csv"
+    try:
+        reached = convergence(load_run(record_dir), target=TARGET_SUCCESS)
+    except ValueError as error:
+        return str(error)
+    if not reached.converged or reached.convergence_minutes is None:
+        return f"its run never reached {pct(TARGET_SUCCESS)} in validation"
+    return reached.convergence_minutes
 
 
 def _comparisons_verdict(supports: list[bool], conclusive: list[bool]) -> bool | str:
@@ -191,18 +208,22 @@ def claims(results: Results) -> list[Claim]:
                      "and obstacles are added and with non-holonomic dynamics", "Sec. IV-B, Figs. "
                      "fig:trainingcurveholonomic and fig:trainingcurvenonholo", _overall(o), e))
 
-    # 9. Training time against the number of robots (converged MARL+RVO checkpoints).
+    # 9. Training time against the number of robots: the time to a 90% validation success rate of each converged
+    # MARL+RVO checkpoint's run, read from its committed record (what the training_time figure draws).
     groups: dict[tuple[int, str], list[tuple[int, float]]] = {}
+    outcomes, evidence = [], []
     for record in results.checkpoints:
         try:
             key = ConfigKey.parse(record["config"])
         except ValueError:
             continue
-        if record["method"] != "marl-rvo" or record.get("wall_time_s") is None or \
-                (record.get("test_success_rate") or 0.0) < TARGET_SUCCESS:
+        if record["method"] != "marl-rvo" or (record.get("test_success_rate") or 0.0) < TARGET_SUCCESS:
             continue
-        groups.setdefault((key.obstacles, key.dynamics), []).append((key.robots, float(record["wall_time_s"])))
-    outcomes, evidence = [], []
+        minutes = _minutes_to_target(results.results_dir / "training" / f"marl-rvo_{key.name}_s{record['seed']}")
+        if isinstance(minutes, str):
+            evidence.append(f"{key.name}: left out ({minutes})")
+            continue
+        groups.setdefault((key.obstacles, key.dynamics), []).append((key.robots, minutes))
     for (obstacles, dynamics), points in sorted(groups.items()):
         points.sort()
         if len(points) < 3:
@@ -210,13 +231,16 @@ def claims(results: Results) -> list[Claim]:
         ratios = [b[1] / a[1] for a, b in zip(points, points[1:])]
         ok = all(r >= GROWTH for r in ratios)
         outcomes.append(ok)
-        evidence.append(f"K{obstacles}_{dynamics}: " + ", ".join(f"N={n} {t:.0f} s" for n, t in points)
+        evidence.append(f"K{obstacles}_{dynamics}: minutes to a {pct(TARGET_SUCCESS)} validation success rate "
+                        + ", ".join(f"N={n} {t:.1f}" for n, t in points)
                         + "; ratios " + ", ".join(f"{r:.2f}" for r in ratios) + f" (need ≥ {GROWTH}) → "
                         + ("holds" if ok else "does not hold"))
     if not outcomes:
-        evidence.append(f"needs converged MARL+RVO checkpoints (test success ≥ {pct(TARGET_SUCCESS)}) for at least "
-                        "3 robot counts with the same obstacles and dynamics")
+        evidence.append(f"needs converged MARL+RVO checkpoints (test success ≥ {pct(TARGET_SUCCESS)}) whose run "
+                        "records (results/training/marl-rvo_<config>_s<seed>) reached it in validation, for at "
+                        "least 3 robot counts with the same obstacles and dynamics")
     out.append(Claim("training_time_growth", f"Training time grows almost exponentially with the number of robots "
-                     f"(each extra robot multiplies it by at least {GROWTH})", "Sec. V-A (Caveats), Fig. "
+                     f"(each extra robot multiplies the time to a {pct(TARGET_SUCCESS)} validation success rate by "
+                     f"at least {GROWTH})", "Sec. V-A (Caveats), Fig. "
                      "fig:convergencetime", _overall(outcomes), evidence))
     return out
