@@ -11,8 +11,14 @@ steps until the episode ended (``motion_statistics``):
 - ``turn_rate_away_radps``: mean ``|omega|`` on the robot-steps farther than ``AWAY`` (0.1 m) from every goal
   (a unicycle that weaves on its way turns a lot there);
 - ``reverse_share_away``: the share of those robot-steps driven backwards (speed along the heading below
-  ``-REVERSE`` m/s). Both matter for a unicycle; a holonomic robot drives any way whatever its heading, so
-  for it they describe only how the heading is turned toward the goals' headings.
+  ``-REVERSE`` m/s);
+- ``one_way_turn_share_away``: per robot, the share of its away-steps turning faster than ``SPIN``
+  (0.3 rad/s) that turn in its more frequent direction, mean over the robots (0.5: as often left as right;
+  near 1: a robot that spins one way instead of steering);
+- ``forward_flip_share_away``: the share of consecutive away-step pairs, both faster than ``REVERSE`` along
+  the heading, whose forward speed changes sign (a robot that pulses forward and back as its heading sweeps
+  past the goal). These four matter for a unicycle; a holonomic robot drives any way whatever its heading,
+  so for it they describe only how the heading is turned toward the goals' headings.
 
 The report averages each over the episodes that *every* method solved (paired, as the time-to-goal ratios of
 docs/TUNING.md are), so two methods are compared on the same scenes.
@@ -42,9 +48,11 @@ from toolkit.user_methods import MethodError, accepts_checkpoint, build_policy, 
 APPROACH = 0.3  # m: a goal counts as approached when a robot is this close to it
 AWAY = 0.1  # m: a robot farther than this from every goal is on its way
 REVERSE = 0.02  # m/s: a speed along the heading below minus this is driving backwards
+SPIN = 0.3  # rad/s: a turn rate above this counts as turning one way or the other
 CHUNK = 250  # episodes recorded at once (the evaluation batch)
 STATISTICS = ("time_to_goal_s", "approach_time_s", "path_per_robot_m", "speed_mps", "turn_rate_away_radps",
-              "reverse_share_away")
+              "reverse_share_away", "one_way_turn_share_away", "forward_flip_share_away")
+SHARES = ("reverse_share_away", "one_way_turn_share_away", "forward_flip_share_away")  # printed as percentages
 
 
 @dataclass
@@ -53,7 +61,7 @@ class MotionTrace:
 
     speed: np.ndarray  # (T, E, N) m/s, |velocity|
     forward_speed: np.ndarray  # (T, E, N) m/s, velocity along the heading (negative: backing up)
-    turn_rate: np.ndarray  # (T, E, N) rad/s, |angular velocity|
+    angular_velocity: np.ndarray  # (T, E, N) rad/s, signed (positive: counter-clockwise)
     goal_distances: np.ndarray  # (T, E, N, M) m, robot-goal centre distances
 
 
@@ -66,7 +74,7 @@ class MotionRecorder:
     def __call__(self, world: World, result: StepResult) -> None:
         along = np.stack([np.cos(world.headings), np.sin(world.headings)], axis=-1)
         self._steps.append((np.linalg.norm(world.velocities, axis=-1), (world.velocities * along).sum(axis=-1),
-                            np.abs(world.angular_velocities), world.goal_distances().copy()))
+                            world.angular_velocities.copy(), world.goal_distances().copy()))
 
     def trace(self) -> MotionTrace:
         if not self._steps:
@@ -95,8 +103,31 @@ def motion_statistics(trace: MotionTrace, steps: np.ndarray, dt: float) -> dict[
     approached = alive & (worst_goal <= APPROACH)
     return {"approach_time_s": np.where(approached.any(axis=0), (approached.argmax(axis=0) + 1) * dt, np.nan),
             "speed_mps": _mean_over(trace.speed, robot_alive),
-            "turn_rate_away_radps": _mean_over(trace.turn_rate, away),
-            "reverse_share_away": _mean_over((trace.forward_speed < -REVERSE).astype(float), away)}
+            "turn_rate_away_radps": _mean_over(np.abs(trace.angular_velocity), away),
+            "reverse_share_away": _mean_over((trace.forward_speed < -REVERSE).astype(float), away),
+            "one_way_turn_share_away": _one_way_share(trace.angular_velocity, away),
+            "forward_flip_share_away": _flip_share(trace.forward_speed, away)}
+
+
+def _one_way_share(angular_velocity: np.ndarray, away: np.ndarray) -> np.ndarray:
+    """``(E,)``: per robot, the share of its away-steps with ``|omega| > SPIN`` that turn its more frequent way,
+    mean over the robots that have such steps (NaN for an episode with none)."""
+    left = ((angular_velocity > SPIN) & away).sum(axis=0)  # (E, N)
+    right = ((angular_velocity < -SPIN) & away).sum(axis=0)
+    turning = left + right
+    share = np.divide(np.maximum(left, right), turning, out=np.zeros(turning.shape), where=turning > 0)
+    robots = (turning > 0).sum(axis=1)
+    return np.divide(share.sum(axis=1), robots, out=np.full(robots.shape, np.nan), where=robots > 0)
+
+
+def _flip_share(forward_speed: np.ndarray, away: np.ndarray) -> np.ndarray:
+    """``(E,)``: over the consecutive robot-step pairs away from the goals and both faster than ``REVERSE`` along
+    the heading, the share whose forward speed changes sign (NaN for an episode with no such pair)."""
+    moving = away & (np.abs(forward_speed) > REVERSE)  # (T, E, N)
+    pairs = moving[1:] & moving[:-1]
+    flips = pairs & (np.sign(forward_speed[1:]) != np.sign(forward_speed[:-1]))
+    count = pairs.sum(axis=(0, 2))
+    return np.divide(flips.sum(axis=(0, 2)), count, out=np.full(count.shape, np.nan), where=count > 0)
 
 
 def method_motion(method: str, config: WorldConfig, episodes: int, seed: int = EVAL_SEED,
@@ -154,7 +185,8 @@ def motion_report(methods: list[str], config: WorldConfig, episodes: int, seed: 
         paired &= result.success
     report: dict[str, Any] = {"config": {"world": config.to_dict(), "episodes": episodes, "seed": seed,
                                          "methods": methods, "checkpoint": checkpoint, "safety": safety,
-                                         "approach_m": APPROACH, "away_m": AWAY, "reverse_mps": REVERSE},
+                                         "approach_m": APPROACH, "away_m": AWAY, "reverse_mps": REVERSE,
+                                         "spin_radps": SPIN},
                               "paired_episodes": int(paired.sum()), "methods": {}, "skipped": skipped,
                               "machine": machine_info()}  # the CPU behind the numbers
     for method, (result, stats) in runs.items():
@@ -166,19 +198,26 @@ def motion_report(methods: list[str], config: WorldConfig, episodes: int, seed: 
 def describe(report: dict[str, Any]) -> str:
     """The report as text: the configuration (``evaluate.compare``'s line), a table of paired means, a note."""
     header = ["method", "success", "time to goal s", "approach s", "path/robot m", "speed m/s",
-              "turn rate away rad/s", "backing up away"]
+              "turn rate away rad/s", "backing up away", "one-way turns", "forward flips"]
     rows = [header]
     for method, entry in report["methods"].items():
         paired = entry["paired"]
-        rows.append([method, f"{100 * entry['success_rate']:.1f}%"]
-                    + ["-" if paired[name] is None else f"{paired[name]:.2f}" for name in STATISTICS[:-1]]
-                    + ["-" if paired["reverse_share_away"] is None else f"{100 * paired['reverse_share_away']:.0f}%"])
+
+        def cell(name: str) -> str:
+            value = paired.get(name)  # reports written before a statistic existed lack it
+            if value is None:
+                return "-"
+            return f"{100 * value:.0f}%" if name in SHARES else f"{value:.2f}"
+
+        rows.append([method, f"{100 * entry['success_rate']:.1f}%"] + [cell(name) for name in STATISTICS])
     widths = [max(len(row[i]) for row in rows) for i in range(len(header))]
     lines = [describe_config(report)] + ["  ".join(cell.ljust(width) for cell, width in zip(row, widths))
                                           for row in rows]
     lines.append(f"Means over the {report['paired_episodes']} of {report['config']['episodes']} episodes every "
                  f"method solved. Approach: every goal has a robot within {APPROACH} m; away: a robot farther "
-                 f"than {AWAY} m from every goal; backing up: speed along the heading below -{REVERSE} m/s.")
+                 f"than {AWAY} m from every goal; backing up: speed along the heading below -{REVERSE} m/s; one-way turns: "
+                 f"per robot, the share of its away-steps turning faster than {SPIN} rad/s that turn its more "
+                 f"frequent way; forward flips: consecutive away-steps whose forward speed changes sign.")
     lines += [f"skipped {method}: {reason}" for method, reason in report["skipped"].items()]
     return "\n".join(lines)
 

@@ -16,7 +16,7 @@ DT = 0.1
 def _trace(distance: list[list[float]], forward: list[list[float]], turn: list[list[float]]) -> MotionTrace:
     """One robot and one goal per episode; the lists are ``[step][episode]``."""
     forward_speed = np.array(forward)[..., None]  # (T, E, 1)
-    return MotionTrace(speed=np.abs(forward_speed), forward_speed=forward_speed, turn_rate=np.array(turn)[..., None],
+    return MotionTrace(speed=np.abs(forward_speed), forward_speed=forward_speed, angular_velocity=np.array(turn)[..., None],
                        goal_distances=np.array(distance)[..., None, None])
 
 
@@ -48,8 +48,30 @@ def test_the_worst_served_goal_decides_the_approach():
     # robot 0 sits on goal 0 throughout; robot 1 reaches 0.3 m of goal 1 only at step 3
     distances = np.array([[[[0.0, 1.0], [1.0, d]]] for d in (0.9, 0.5, APPROACH)])  # (T=3, E=1, N=2, M=2)
     zeros = np.zeros((3, 1, 2))
-    trace = MotionTrace(speed=zeros, forward_speed=zeros, turn_rate=zeros, goal_distances=distances)
+    trace = MotionTrace(speed=zeros, forward_speed=zeros, angular_velocity=zeros, goal_distances=distances)
     assert motion_statistics(trace, np.array([3]), DT)["approach_time_s"][0] == pytest.approx(3 * DT)
+
+
+def test_a_robot_that_spins_one_way_and_pulses_is_told_from_one_that_steers():
+    """Two robots away from their goals for 6 steps: robot 0 spins left and pulses forward and back, robot 1
+    turns left then right and drives forward; slow turns (<= SPIN) and crawling (<= REVERSE) do not count."""
+    omega = np.array([[2.5, 1.0], [2.8, 0.2], [2.6, -1.2], [2.9, -0.9], [-0.5, -1.1], [2.7, 0.5]])  # (T, N)
+    forward = np.array([[0.3, 0.3], [-0.2, 0.3], [0.25, 0.01], [-0.3, 0.3], [0.01, 0.3], [0.2, 0.3]])
+    distances = np.full((6, 1, 2, 2), 0.8)
+    trace = MotionTrace(speed=np.abs(forward)[:, None], forward_speed=forward[:, None],
+                        angular_velocity=omega[:, None], goal_distances=distances)
+    stats = motion_statistics(trace, np.array([6]), DT)
+    # robot 0: 5 of its 6 fast turns are left (5/6); robot 1: 2 left (1.0, 0.5), 3 right (-1.2, -0.9, -1.1): 3/5
+    assert stats["one_way_turn_share_away"][0] == pytest.approx((5 / 6 + 3 / 5) / 2)
+    # pairs both moving: robot 0 (1,2) (2,3) (3,4), all flips, (5,6) is cut by step 5's crawl; robot 1 (1,2),
+    # (4,5), (5,6), none flips: 3 of 6
+    assert stats["forward_flip_share_away"][0] == pytest.approx(3 / 6)
+    # turned the other way, robot 0 is as one-sided as before; a team that never turns fast has no share at all
+    mirrored = MotionTrace(trace.speed, trace.forward_speed, -trace.angular_velocity, trace.goal_distances)
+    assert motion_statistics(mirrored, np.array([6]), DT)["one_way_turn_share_away"][0] == pytest.approx(
+        (5 / 6 + 3 / 5) / 2)
+    still = MotionTrace(trace.speed, trace.forward_speed, 0.1 * trace.angular_velocity, trace.goal_distances)
+    assert np.isnan(motion_statistics(still, np.array([6]), DT)["one_way_turn_share_away"][0])
 
 
 def test_steps_of_the_wrong_shape_are_refused():
