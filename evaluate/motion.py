@@ -12,9 +12,9 @@ steps until the episode ended (``motion_statistics``):
   (a unicycle that weaves on its way turns a lot there);
 - ``reverse_share_away``: the share of those robot-steps driven backwards (speed along the heading below
   ``-REVERSE`` m/s);
-- ``one_way_turn_share_away``: per robot, the share of its away-steps turning faster than ``SPIN``
-  (0.3 rad/s) that turn in its more frequent direction, mean over the robots (0.5: as often left as right;
-  near 1: a robot that spins one way instead of steering);
+- ``net_turns_away``: per robot, the net rotation of its heading over its away-steps, ``|sum omega dt|``, in
+  revolutions, mean over the robots: a robot that turns toward its goal and drives there winds up less than
+  half a revolution; one that spins one way instead of steering winds up several;
 - ``forward_flip_share_away``: the share of consecutive away-step pairs, both faster than ``REVERSE`` along
   the heading, whose forward speed changes sign (a robot that pulses forward and back as its heading sweeps
   past the goal). These four matter for a unicycle; a holonomic robot drives any way whatever its heading,
@@ -48,11 +48,10 @@ from toolkit.user_methods import MethodError, accepts_checkpoint, build_policy, 
 APPROACH = 0.3  # m: a goal counts as approached when a robot is this close to it
 AWAY = 0.1  # m: a robot farther than this from every goal is on its way
 REVERSE = 0.02  # m/s: a speed along the heading below minus this is driving backwards
-SPIN = 0.3  # rad/s: a turn rate above this counts as turning one way or the other
 CHUNK = 250  # episodes recorded at once (the evaluation batch)
 STATISTICS = ("time_to_goal_s", "approach_time_s", "path_per_robot_m", "speed_mps", "turn_rate_away_radps",
-              "reverse_share_away", "one_way_turn_share_away", "forward_flip_share_away")
-SHARES = ("reverse_share_away", "one_way_turn_share_away", "forward_flip_share_away")  # printed as percentages
+              "reverse_share_away", "net_turns_away", "forward_flip_share_away")
+SHARES = ("reverse_share_away", "forward_flip_share_away")  # printed as percentages
 
 
 @dataclass
@@ -105,19 +104,18 @@ def motion_statistics(trace: MotionTrace, steps: np.ndarray, dt: float) -> dict[
             "speed_mps": _mean_over(trace.speed, robot_alive),
             "turn_rate_away_radps": _mean_over(np.abs(trace.angular_velocity), away),
             "reverse_share_away": _mean_over((trace.forward_speed < -REVERSE).astype(float), away),
-            "one_way_turn_share_away": _one_way_share(trace.angular_velocity, away),
+            "net_turns_away": _net_turns(trace.angular_velocity, away, dt),
             "forward_flip_share_away": _flip_share(trace.forward_speed, away)}
 
 
-def _one_way_share(angular_velocity: np.ndarray, away: np.ndarray) -> np.ndarray:
-    """``(E,)``: per robot, the share of its away-steps with ``|omega| > SPIN`` that turn its more frequent way,
-    mean over the robots that have such steps (NaN for an episode with none)."""
-    left = ((angular_velocity > SPIN) & away).sum(axis=0)  # (E, N)
-    right = ((angular_velocity < -SPIN) & away).sum(axis=0)
-    turning = left + right
-    share = np.divide(np.maximum(left, right), turning, out=np.zeros(turning.shape), where=turning > 0)
-    robots = (turning > 0).sum(axis=1)
-    return np.divide(share.sum(axis=1), robots, out=np.full(robots.shape, np.nan), where=robots > 0)
+def _net_turns(angular_velocity: np.ndarray, away: np.ndarray, dt: float) -> np.ndarray:
+    """``(E,)``: per robot, ``|sum omega dt|`` over its away-steps in revolutions, mean over the robots that have
+    away-steps (NaN for an episode with none)."""
+    net = np.abs(np.where(away, angular_velocity, 0.0).sum(axis=0)) * dt / (2 * np.pi)  # (E, N)
+    moving = away.any(axis=0)
+    robots = moving.sum(axis=1)
+    return np.divide(np.where(moving, net, 0.0).sum(axis=1), robots, out=np.full(robots.shape, np.nan),
+                     where=robots > 0)
 
 
 def _flip_share(forward_speed: np.ndarray, away: np.ndarray) -> np.ndarray:
@@ -185,8 +183,7 @@ def motion_report(methods: list[str], config: WorldConfig, episodes: int, seed: 
         paired &= result.success
     report: dict[str, Any] = {"config": {"world": config.to_dict(), "episodes": episodes, "seed": seed,
                                          "methods": methods, "checkpoint": checkpoint, "safety": safety,
-                                         "approach_m": APPROACH, "away_m": AWAY, "reverse_mps": REVERSE,
-                                         "spin_radps": SPIN},
+                                         "approach_m": APPROACH, "away_m": AWAY, "reverse_mps": REVERSE},
                               "paired_episodes": int(paired.sum()), "methods": {}, "skipped": skipped,
                               "machine": machine_info()}  # the CPU behind the numbers
     for method, (result, stats) in runs.items():
@@ -198,7 +195,7 @@ def motion_report(methods: list[str], config: WorldConfig, episodes: int, seed: 
 def describe(report: dict[str, Any]) -> str:
     """The report as text: the configuration (``evaluate.compare``'s line), a table of paired means, a note."""
     header = ["method", "success", "time to goal s", "approach s", "path/robot m", "speed m/s",
-              "turn rate away rad/s", "backing up away", "one-way turns", "forward flips"]
+              "turn rate away rad/s", "backing up away", "net turns away rev", "forward flips"]
     rows = [header]
     for method, entry in report["methods"].items():
         paired = entry["paired"]
@@ -215,9 +212,9 @@ def describe(report: dict[str, Any]) -> str:
                                           for row in rows]
     lines.append(f"Means over the {report['paired_episodes']} of {report['config']['episodes']} episodes every "
                  f"method solved. Approach: every goal has a robot within {APPROACH} m; away: a robot farther "
-                 f"than {AWAY} m from every goal; backing up: speed along the heading below -{REVERSE} m/s; one-way turns: "
-                 f"per robot, the share of its away-steps turning faster than {SPIN} rad/s that turn its more "
-                 f"frequent way; forward flips: consecutive away-steps whose forward speed changes sign.")
+                 f"than {AWAY} m from every goal; backing up: speed along the heading below -{REVERSE} m/s; net turns: a "
+                 f"robot's net heading rotation away from the goals; forward flips: consecutive away-steps whose "
+                 f"forward speed changes sign.")
     lines += [f"skipped {method}: {reason}" for method, reason in report["skipped"].items()]
     return "\n".join(lines)
 
@@ -273,9 +270,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                                                     progress=not args.no_progress, safety=args.safety), args.world)
     except ValueError as error:  # e.g. a scene too crowded to place, a checkpoint for another world
         parser.error(str(error))
-    print(describe(report))
-    if args.json:
+    if args.json:  # before printing: a closed stdout (| head) must not lose the report
         args.json.write_text(json.dumps(report, indent=2))
+    print(describe(report))
     return report
 
 

@@ -54,24 +54,30 @@ def test_the_worst_served_goal_decides_the_approach():
 
 def test_a_robot_that_spins_one_way_and_pulses_is_told_from_one_that_steers():
     """Two robots away from their goals for 6 steps: robot 0 spins left and pulses forward and back, robot 1
-    turns left then right and drives forward; slow turns (<= SPIN) and crawling (<= REVERSE) do not count."""
+    turns left then right and drives forward; crawling (|forward| <= REVERSE) breaks a pair."""
     omega = np.array([[2.5, 1.0], [2.8, 0.2], [2.6, -1.2], [2.9, -0.9], [-0.5, -1.1], [2.7, 0.5]])  # (T, N)
     forward = np.array([[0.3, 0.3], [-0.2, 0.3], [0.25, 0.01], [-0.3, 0.3], [0.01, 0.3], [0.2, 0.3]])
     distances = np.full((6, 1, 2, 2), 0.8)
     trace = MotionTrace(speed=np.abs(forward)[:, None], forward_speed=forward[:, None],
                         angular_velocity=omega[:, None], goal_distances=distances)
     stats = motion_statistics(trace, np.array([6]), DT)
-    # robot 0: 5 of its 6 fast turns are left (5/6); robot 1: 2 left (1.0, 0.5), 3 right (-1.2, -0.9, -1.1): 3/5
-    assert stats["one_way_turn_share_away"][0] == pytest.approx((5 / 6 + 3 / 5) / 2)
-    # pairs both moving: robot 0 (1,2) (2,3) (3,4), all flips, (5,6) is cut by step 5's crawl; robot 1 (1,2),
-    # (4,5), (5,6), none flips: 3 of 6
+    # net rotation: robot 0 13.0 rad/s x 0.1 s = 1.3 rad, robot 1 |-1.5| x 0.1 = 0.15 rad
+    assert stats["net_turns_away"][0] == pytest.approx((1.3 + 0.15) / 2 / (2 * np.pi))
+    # pairs both moving: robot 0 steps 1-2, 2-3, 3-4, all flips (4-5 and 5-6 are cut by step 5's crawl);
+    # robot 1 steps 1-2, 4-5, 5-6, none flips: 3 of 6
     assert stats["forward_flip_share_away"][0] == pytest.approx(3 / 6)
-    # turned the other way, robot 0 is as one-sided as before; a team that never turns fast has no share at all
+    # turned the other way the winding is the same; steps near a goal do not count, and a team never away has none
     mirrored = MotionTrace(trace.speed, trace.forward_speed, -trace.angular_velocity, trace.goal_distances)
-    assert motion_statistics(mirrored, np.array([6]), DT)["one_way_turn_share_away"][0] == pytest.approx(
-        (5 / 6 + 3 / 5) / 2)
-    still = MotionTrace(trace.speed, trace.forward_speed, 0.1 * trace.angular_velocity, trace.goal_distances)
-    assert np.isnan(motion_statistics(still, np.array([6]), DT)["one_way_turn_share_away"][0])
+    assert motion_statistics(mirrored, np.array([6]), DT)["net_turns_away"][0] == pytest.approx(
+        (1.3 + 0.15) / 2 / (2 * np.pi))
+    near = distances.copy()
+    near[:3, :, 0, 0] = 0.05  # robot 0 at its goal for steps 1-3: only 2.9 - 0.5 + 2.7 = 5.1 rad/s count
+    stats = motion_statistics(MotionTrace(trace.speed, trace.forward_speed, trace.angular_velocity, near),
+                              np.array([6]), DT)
+    assert stats["net_turns_away"][0] == pytest.approx((0.51 + 0.15) / 2 / (2 * np.pi))
+    home = MotionTrace(trace.speed, trace.forward_speed, trace.angular_velocity, np.full_like(distances, 0.05))
+    stats = motion_statistics(home, np.array([6]), DT)
+    assert np.isnan(stats["net_turns_away"][0]) and np.isnan(stats["forward_flip_share_away"][0])
 
 
 def test_steps_of_the_wrong_shape_are_refused():
