@@ -196,7 +196,8 @@ def gap(seconds: float) -> dict[str, dict[str, float]]:
             for backend in ("lattice", "ompl")}
 
 
-# The flags every shipped holonomic marl-rvo checkpoint was trained with on top of the YAML (their command.txt).
+# The flags the shipped unicycle marl-rvo checkpoints were trained with on top of the YAML (their command.txt);
+# the shipped holonomic ones (N = 3, 4, 5) add the set critic (``set_critic`` below).
 SHIPPED_MADDPG_FLAGS = {"critic": "team", "n_step": 3}
 
 
@@ -205,10 +206,10 @@ def maddpg_variants() -> dict[str, Any]:
 
     ``paper``: the paper's network (2-layer MLPs, hidden 128, one per robot, batch 1024); ``yaml``: the
     ``marl-rvo`` YAML's defaults (one shared MLP with a robot one-hot, hidden 64, batch 256, per-robot
-    critics); ``shipped``: the YAML with the shipped checkpoints' flags (one team critic, 3-step targets);
+    critics); ``shipped``: the YAML with the shipped unicycle checkpoints' flags (one team critic, 3-step targets);
     ``set``: the shipped flags with the size-agnostic set networks at hidden 32 (the set-network runs');
-    ``set_critic``: the shipped flags with the set critic beside the MLP actors (``critic: set``, the shipped
-    N = 5 recipe since session 27).
+    ``set_critic``: the shipped flags with the set critic beside the MLP actors (``critic: set``, the network of
+    every shipped holonomic checkpoint: N = 4 and 5 since sessions 27-28, N = 3 since sessions 29-30).
     """
     from toolkit.maddpg import MADDPGConfig
     from toolkit.train import load_config

@@ -313,8 +313,10 @@ def section_bench(results: Results) -> list[str]:
             raise ResultsError(f"{extra}: not a bench report (top level is not an object)")
         lines += ["", f"MADDPG update rounds per second (`paper`: hidden 128, one network per robot, batch 1024; "
                   f"`yaml`: the marl-rvo YAML, hidden 64, shared, batch 256, per-robot critics; `shipped`: the same "
-                  f"with the shipped checkpoints' team critic and 3-step targets; `set`: that with the set networks, "
-                  f"hidden 32) and training env-steps/s of MARL+RVO in the `yaml` and `shipped` configurations, from "
+                  f"with one team MLP critic and 3-step targets, the shipped unicycle checkpoints' network; `set`: that "
+                  f"with the set networks, hidden 32; `set_critic`: `shipped` with the set critic beside the MLP "
+                  f"actors, the shipped holonomic checkpoints' network at N = 3, 4 and 5) and training env-steps/s of "
+                  f"MARL+RVO in the `yaml`, `shipped` and `set_critic` configurations, from "
                   f"`{show(extra)}` (`{MADDPG_BENCH_COMMAND} {show(extra)}`):", ""]
         lines += table(["measure", "value"], [[f"`{k}`", _number(v)] for k, v in _flatten(
             {k: v for k, v in data.items() if k != "machine"})])
