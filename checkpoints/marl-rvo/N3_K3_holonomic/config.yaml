@@ -51,6 +51,6 @@ algo:
   num_envs: 64
   save_replay: false
   torch_threads: 1
-  seed: 0
+  seed: 1
   critic: set
   n_step: 3
