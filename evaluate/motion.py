@@ -112,20 +112,15 @@ def _net_turns(angular_velocity: np.ndarray, away: np.ndarray, dt: float) -> np.
     """``(E,)``: per robot, ``|sum omega dt|`` over its away-steps in revolutions, mean over the robots that have
     away-steps (NaN for an episode with none)."""
     net = np.abs(np.where(away, angular_velocity, 0.0).sum(axis=0)) * dt / (2 * np.pi)  # (E, N)
-    moving = away.any(axis=0)
-    robots = moving.sum(axis=1)
-    return np.divide(np.where(moving, net, 0.0).sum(axis=1), robots, out=np.full(robots.shape, np.nan),
-                     where=robots > 0)
+    return _mean_over(net[None], away.any(axis=0)[None])
 
 
 def _flip_share(forward_speed: np.ndarray, away: np.ndarray) -> np.ndarray:
     """``(E,)``: over the consecutive robot-step pairs away from the goals and both faster than ``REVERSE`` along
     the heading, the share whose forward speed changes sign (NaN for an episode with no such pair)."""
     moving = away & (np.abs(forward_speed) > REVERSE)  # (T, E, N)
-    pairs = moving[1:] & moving[:-1]
-    flips = pairs & (np.sign(forward_speed[1:]) != np.sign(forward_speed[:-1]))
-    count = pairs.sum(axis=(0, 2))
-    return np.divide(flips.sum(axis=(0, 2)), count, out=np.full(count.shape, np.nan), where=count > 0)
+    flips = (np.sign(forward_speed[1:]) != np.sign(forward_speed[:-1])).astype(float)  # (T - 1, E, N)
+    return _mean_over(flips, moving[1:] & moving[:-1])
 
 
 def method_motion(method: str, config: WorldConfig, episodes: int, seed: int = EVAL_SEED,

@@ -396,9 +396,8 @@ def _training_record(results_dir: Path, robots: int, seed: int, minutes_to_90: f
     (folder / "config.yaml").write_text(f"method: marl-rvo\nworld: {{robots: {robots}, obstacles: 3}}\n"
                                         f"algo: {{seed: {seed}}}\n")
     rows = ["step,wall_time_s,split,checkpoint,episodes,success_rate,mean_time_to_goal,mean_return"]
-    for step, minutes, success in ((1000, minutes_to_90 / 2, 0.5), (2000, minutes_to_90, 0.9),
-                                   (3000, 60.0, 0.97), (3000, 60.0, 0.2)):
-        split = "val" if success != 0.2 else "test"
+    for step, minutes, split, success in ((1000, minutes_to_90 / 2, "val", 0.5), (2000, minutes_to_90, "val", 0.9),
+                                          (3000, 60.0, "val", 0.97), (3000, 60.0, "test", 0.2)):  # test rows never count
         rows.append(f"{step},{minutes * 60},{split},current,200,{success},3.0,-20.0")
     (folder / "evaluations.csv").write_text("\n".join(rows) + "\n")
 

@@ -176,6 +176,11 @@ class ConfigKey:
     def __str__(self) -> str:
         return self.name
 
+    def run_name(self, method: str, seed: int) -> str:
+        """A run's folder name, ``<method>_<key>_s<seed>``: ``toolkit.train``'s default ``--out`` under ``runs/``,
+        a sweep trial's folder, a committed record's under ``results/training/``."""
+        return f"{method}_{self.name}_s{seed}"
+
     @classmethod
     def parse(cls, text: str) -> "ConfigKey":
         """The key named ``text`` (exactly ``N<int>_K<int>_<dynamics>``; ``ValueError`` otherwise)."""

@@ -352,7 +352,7 @@ def resolve_config(args: argparse.Namespace) -> tuple[dict[str, Any], Path]:
                             **config["world"]})
     except (TypeError, ValueError) as error:
         raise SystemExit(f"world config: {error}") from None
-    out = args.out or Path("runs") / f"{args.method}_{key.name}_s{config['algo']['seed']}"
+    out = args.out or Path("runs") / key.run_name(args.method, config["algo"]["seed"])
     return config, out
 
 

@@ -69,7 +69,7 @@ def _minutes_to_target(record_dir: Path) -> float | str:
         reached = convergence(load_run(record_dir), target=TARGET_SUCCESS)
     except ValueError as error:
         return str(error)
-    if not reached.converged or reached.convergence_minutes is None:
+    if reached.convergence_minutes is None:  # not converged
         return f"its run never reached {pct(TARGET_SUCCESS)} in validation"
     return reached.convergence_minutes
 
@@ -219,7 +219,7 @@ def claims(results: Results) -> list[Claim]:
             continue
         if record["method"] != "marl-rvo" or (record.get("test_success_rate") or 0.0) < TARGET_SUCCESS:
             continue
-        minutes = _minutes_to_target(results.results_dir / "training" / f"marl-rvo_{key.name}_s{record['seed']}")
+        minutes = _minutes_to_target(results.results_dir / "training" / key.run_name("marl-rvo", record["seed"]))
         if isinstance(minutes, str):
             evidence.append(f"{key.name}: left out ({minutes})")
             continue

@@ -112,7 +112,7 @@ class Trial:
     @property
     def name(self) -> str:
         """The run folder's name, as ``toolkit.train`` names a hand-started run."""
-        return f"{self.method}_{ConfigKey(self.robots, self.obstacles, self.dynamics).name}_s{self.seed}"
+        return ConfigKey(self.robots, self.obstacles, self.dynamics).run_name(self.method, self.seed)
 
     def train_args(self, folder: Path, resume: bool = False, time_limit: float | None = None) -> list[str]:
         """The ``toolkit.train`` arguments (after ``python -m toolkit.train``) that train into ``folder``.
