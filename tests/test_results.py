@@ -327,6 +327,16 @@ def test_figures_option_calls_each_figure_module_with_the_arguments_it_declares(
     (curve_seed / "command.txt").write_text("python -m toolkit.train marl-rvo --out runs/curves/marl-rvo_N3_K3_holonomic_s1")
     assert training_time.document_argv(tree / "results") == [
         "--runs", str(record_dir), "--target", "0.9"]
+    # with the other seeds of its recipe in results/experiments (not another recipe's)
+    command = "python -m toolkit.train marl-rvo --robots 3 --obstacles 3 --seed {} --set algo.critic=set"
+    for folder, seed, line in ((record_dir, 0, command.format(0)), (tree / "results" / "experiments" / "seed2", 2,
+                               command.format(2) + " --time-limit 30"),
+                               (tree / "results" / "experiments" / "other", 3, command.format(3) + " --num-envs 8")):
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "config.yaml").write_text(f"method: marl-rvo\nworld: {{robots: 3, obstacles: 3}}\nalgo: {{seed: {seed}}}\n")
+        (folder / "command.txt").write_text(line + "\n")
+    assert training_time.document_argv(tree / "results") == [
+        "--runs", str(record_dir), str(tree / "results" / "experiments" / "seed2"), "--target", "0.9"]
 
 
 def test_every_figure_module_is_found() -> None:
@@ -389,10 +399,14 @@ def test_every_result_file_names_the_cpu_that_produced_it(tree: Path) -> None:
     assert "`machine.cpu`" not in commands and "machine" not in render(tree).split("All measurements")[1]
 
 
-def _training_record(results_dir: Path, robots: int, seed: int, minutes_to_90: float) -> None:
-    """A MARL+RVO run record (config.yaml, evaluations.csv) that first validates at 90% after ``minutes_to_90``."""
-    folder = results_dir / "training" / f"marl-rvo_N{robots}_K3_holonomic_s{seed}"
+def _training_record(results_dir: Path, robots: int, seed: int, minutes_to_90: float, command: str | None = None,
+                     folder: Path | None = None) -> None:
+    """A MARL+RVO run record (config.yaml, evaluations.csv, ``command`` as its command.txt) that first validates
+    at 90% after ``minutes_to_90``; in ``results/training`` unless ``folder`` is given."""
+    folder = folder or results_dir / "training" / f"marl-rvo_N{robots}_K3_holonomic_s{seed}"
     folder.mkdir(parents=True)
+    if command is not None:
+        (folder / "command.txt").write_text(command + "\n")
     (folder / "config.yaml").write_text(f"method: marl-rvo\nworld: {{robots: {robots}, obstacles: 3}}\n"
                                         f"algo: {{seed: {seed}}}\n")
     rows = ["step,wall_time_s,split,checkpoint,episodes,success_rate,mean_time_to_goal,mean_return"]
@@ -423,6 +437,20 @@ def test_training_time_growth_is_judged_on_the_time_to_90_percent_not_the_budget
     (record / "evaluations.csv").write_text((record / "evaluations.csv").read_text().replace("1800.0", "1200.0"))
     claim = growth()
     assert claim.verdict == "does not hold" and "ratios 1.60, 1.25" in claim.evidence[0]
+    # other seeds of the shipped recipe in results/experiments enter the mean; another recipe, and a second
+    # record of a seed already counted (the same run for a shorter budget), do not
+    recipe = "python -m toolkit.train marl-rvo --robots 4 --obstacles 3 --seed {} --time-limit {} --set algo.critic=set"
+    (tree / "results" / "training" / "marl-rvo_N4_K3_holonomic_s1" / "command.txt").write_text(recipe.format(1, 60))
+    experiments = tree / "results" / "experiments"
+    _training_record(tree / "results", 4, 0, 24.0, recipe.format(0, 56) + " --out runs/x --no-progress",
+                     experiments / "n4_seed0")
+    _training_record(tree / "results", 4, 1, 40.0, recipe.format(1, 30), experiments / "n4_seed1_shorter")
+    _training_record(tree / "results", 4, 2, 40.0, recipe.format(2, 60) + " --set algo.n_step=3",
+                     experiments / "n4_seed2_other_recipe")
+    claim = growth()
+    assert "N=3 10.0, N=4 20.0, N=5 20.0; ratios 2.00, 1.00" in claim.evidence[0], claim.evidence
+    assert "N4_K3_holonomic: mean over the 2 of 2 seed(s) of the shipped recipe that reached it: seed 1 16.0 min, " \
+           "seed 0 24.0 min" in claim.evidence
     # without N = 5's record the claim has two robot counts: not measured, and the missing record is named
     for path in record.iterdir():
         path.unlink()

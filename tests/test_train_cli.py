@@ -293,6 +293,22 @@ def test_config_overrides_and_errors() -> None:
     assert (train_world.safety, eval_world.safety) == ("sigmoid", "min")
 
 
+def test_a_recipe_is_the_command_without_its_seed_folder_and_time_limit() -> None:
+    """Seeds of one recipe: what is left of a train command once the seed, run folder, time limit and progress bar
+    are dropped, ``--set`` in any order; anything that changes what is trained tells recipes apart."""
+    base = "python -m toolkit.train marl-rvo --robots 4 --obstacles 3"
+    recipe = train.command_recipe(f"{base} --seed 1 --time-limit 44 --out runs/a --set algo.critic=set "
+                                  "--set algo.n_step=3 --no-progress")
+    assert recipe == train.command_recipe(f"{base} --set algo.n_step=3 --out runs/b --seed 7 --set algo.critic=set")
+    for other in ("--set algo.critic=set", "--set algo.critic=set --set algo.n_step=3 --robots 5",
+                  "--set algo.critic=set --set algo.n_step=3 --init-from checkpoints/x",
+                  "--set algo.critic=set --set algo.n_step=3 --num-envs 32"):
+        assert train.command_recipe(f"{base} {other}") != recipe, other
+    for bad in ("python -m evaluate.compare --robots 3", "python -m toolkit.train no-such-method"):
+        with pytest.raises(ValueError, match="command"):
+            train.command_recipe(bad)
+
+
 def test_config_base_inherits_and_overrides(tmp_path: Path) -> None:
     marl, marl_rvo = train.load_config("marl"), train.load_config("marl-rvo")
     assert marl["algo"] == marl_rvo["algo"]  # MARL differs from MARL+RVO only in the safety layer

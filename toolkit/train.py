@@ -294,6 +294,28 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     return args
 
 
+# Flags that leave a run's validations up to any transition it reaches unchanged (training is deterministic
+# in the seed and the transition count) or that only name it: a recipe is a command without them and its seed.
+_NOT_RECIPE: tuple[str, ...] = ("seed", "out", "time_limit", "no_progress")
+
+
+def command_recipe(command: str) -> tuple[tuple[str, str], ...]:
+    """What a ``python -m toolkit.train ...`` command line trains, as sorted ``(option, value)`` pairs: every
+    option but the seed, the run folder, the time limit and the progress bar (``--set`` assignments as one
+    sorted list). Two runs with equal recipes and different seeds are seeds of one recipe. ``ValueError`` for
+    a line that is not such a command."""
+    words = shlex.split(command)
+    if words[:3] != ["python", "-m", "toolkit.train"]:
+        raise ValueError(f"not a python -m toolkit.train command: {command!r}")
+    try:
+        args = build_parser().parse_args(words[3:])
+    except SystemExit:
+        raise ValueError(f"not a valid toolkit.train command: {command!r}") from None
+    options = {k: v for k, v in vars(args).items() if k not in _NOT_RECIPE}
+    options["overrides"] = sorted(options["overrides"])
+    return tuple(sorted((k, str(v)) for k, v in options.items()))
+
+
 def resolve_config(args: argparse.Namespace) -> tuple[dict[str, Any], Path]:
     """The run's configuration and folder from the YAML (or the saved run on --resume) and the flags."""
     if args.resume and args.init_from is not None:

@@ -28,6 +28,7 @@ import yaml
 
 from envs.config import WorldConfig
 from evaluate.figures.common import MissingInputs
+from toolkit.train import command_recipe
 
 Structure = tuple[int, int, str]  # (robots, obstacles, dynamics)
 COMMITTED_RUNS = "results/training/*"  # the committed run records: the training figures' default --runs
@@ -114,7 +115,7 @@ def load_run(path: Path) -> TrainingRun:
     run = TrainingRun(path=path, method=str(config["method"]), robots=int(world.get("robots", defaults.robots)),
                       obstacles=int(world.get("obstacles", defaults.obstacles)),
                       dynamics=str(world.get("dynamics", defaults.dynamics)),
-                      seed=int((config.get("algo") or {}).get("seed", 0)),
+                      seed=_config_seed(config),
                       steps=np.array(sorted(rows), dtype=np.int64),
                       wall_time_s=column("wall_time_s") + float(parent.get("chain_wall_time_s", 0.0)),
                       success_rate=column("success_rate"), mean_return=column("mean_return"))
@@ -187,6 +188,43 @@ def mean_std(curves: Sequence[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarra
         values[row, inside] = np.interp(steps[inside], s, v)
     count = np.isfinite(values).sum(axis=0)
     return steps, np.nanmean(values, axis=0), np.nanstd(values, axis=0), count
+
+
+EXPERIMENT_RECORDS = "experiments"  # results/experiments: records of runs not shipped (other seeds, ablations)
+
+
+def recipe(record: Path) -> tuple[tuple[str, ...], ...] | None:
+    """What trained the run in ``record``: ``toolkit.train.command_recipe`` of every line of its ``command.txt``
+    (a resumed run has several), or ``None`` without a readable command."""
+    try:
+        lines = [line for line in (record / "command.txt").read_text().splitlines() if line.strip()]
+        return tuple(command_recipe(line) for line in lines) or None
+    except (OSError, ValueError):
+        return None
+
+
+def _seed(record: Path) -> int:
+    """The run's ``algo.seed`` from its ``config.yaml``."""
+    return _config_seed(yaml.safe_load((record / "config.yaml").read_text()) or {})
+
+
+def _config_seed(config: dict[str, Any]) -> int:
+    """``algo.seed`` of a run's configuration (0 when missing, as in ``toolkit.train``)."""
+    return int((config.get("algo") or {}).get("seed", 0))
+
+
+def seeds_of_recipe(record: Path, folders: Sequence[Path]) -> list[Path]:
+    """``record`` and every run record in ``folders`` trained by the same recipe (``recipe``) with another seed,
+    one record per seed: ``record`` first, then the others by seed (of several records of one seed, e.g. the
+    same run for a shorter time limit, the first in path order). Just ``[record]`` when its recipe is unknown."""
+    own = recipe(record)
+    if own is None:
+        return [record]
+    chosen = {_seed(record): record}
+    for path in sorted(p for folder in folders for p in Path(folder).glob("*") if _is_run(p)):
+        if path.resolve() != record.resolve() and recipe(path) == own:
+            chosen.setdefault(_seed(path), path)
+    return [record, *(chosen[s] for s in sorted(chosen) if chosen[s] is not record)]
 
 
 def training_records(results_dir: Path) -> Path:

@@ -28,22 +28,26 @@ import numpy as np
 from matplotlib.lines import Line2D
 
 from evaluate.figures.common import method_color, plt, save_figure
-from evaluate.figures.runs import COMMITTED_RUNS, MissingInputs, TrainingRun, load_runs, training_records
+from evaluate.figures.runs import (COMMITTED_RUNS, EXPERIMENT_RECORDS, MissingInputs, TrainingRun, load_runs,
+                                   seeds_of_recipe, training_records)
 
 CSV_COLUMNS: tuple[str, ...] = ("run", "method", "robots", "obstacles", "dynamics", "seed", "best_success_rate",
                                 "threshold", "converged", "convergence_minutes", "total_minutes")
 
 
 def document_argv(results_dir: Path) -> list[str]:
-    """``evaluate.results --figures``: the recorded full-budget runs of N = 3, 4, 5 (K = 3, holonomic, every
-    seed on record), time to a 90% validation success rate (the project's target; warm-started runs with
-    their parents' time). The extra training-curve seeds (short fixed-length runs from ``runs/curves/``,
-    ``results/README.md``) are not budget runs and are left out."""
+    """``evaluate.results --figures``: the recorded full-budget runs of N = 3, 4, 5 (K = 3, holonomic), each with
+    the other seeds of its recipe in ``results/experiments`` (``runs.seeds_of_recipe``), time to a 90%
+    validation success rate (the project's target; warm-started runs with their parents' time). The extra
+    training-curve seeds (short fixed-length runs from ``runs/curves/``, ``results/README.md``) are not budget
+    runs and are left out."""
     records = sorted(path for path in training_records(results_dir).glob("*_K3_holonomic_s*")
                      if (path / "evaluations.csv").is_file() and not _curve_seed(path))
     if not records:
         raise MissingInputs(f"needs K = 3 holonomic run records in {training_records(results_dir)}")
-    return ["--runs", *map(str, records), "--target", "0.9"]
+    experiments = [Path(results_dir) / EXPERIMENT_RECORDS]
+    runs = dict.fromkeys(path for record in records for path in seeds_of_recipe(record, experiments))
+    return ["--runs", *map(str, runs), "--target", "0.9"]
 
 
 def _curve_seed(record: Path) -> bool:

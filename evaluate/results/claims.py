@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable
 
-from evaluate.figures.runs import load_run
+from evaluate.figures.runs import EXPERIMENT_RECORDS, load_run, seeds_of_recipe
 from evaluate.figures.training_time import convergence
 from evaluate.results.formatting import name, ordered, pct
 from evaluate.results.loading import ConfigResults, Measurement, Results, ordered_configs
@@ -209,9 +209,11 @@ def claims(results: Results) -> list[Claim]:
                      "fig:trainingcurveholonomic and fig:trainingcurvenonholo", _overall(o), e))
 
     # 9. Training time against the number of robots: the time to a 90% validation success rate of each converged
-    # MARL+RVO checkpoint's run, read from its committed record (what the training_time figure draws).
+    # MARL+RVO checkpoint's run, read from its committed record (what the training_time figure draws), averaged
+    # with the other seeds of its recipe on record (results/training and results/experiments).
     groups: dict[tuple[int, str], list[tuple[int, float]]] = {}
-    outcomes, evidence = [], []
+    outcomes, evidence, per_seed = [], [], []
+    folders = [results.results_dir / "training", results.results_dir / EXPERIMENT_RECORDS]
     for record in results.checkpoints:
         try:
             key = ConfigKey.parse(record["config"])
@@ -219,11 +221,17 @@ def claims(results: Results) -> list[Claim]:
             continue
         if record["method"] != "marl-rvo" or (record.get("test_success_rate") or 0.0) < TARGET_SUCCESS:
             continue
-        minutes = _minutes_to_target(results.results_dir / "training" / key.run_name("marl-rvo", record["seed"]))
+        shipped = results.results_dir / "training" / key.run_name("marl-rvo", record["seed"])
+        minutes = _minutes_to_target(shipped)
         if isinstance(minutes, str):
             evidence.append(f"{key.name}: left out ({minutes})")
             continue
-        groups.setdefault((key.obstacles, key.dynamics), []).append((key.robots, minutes))
+        seeds = [(load_run(path).seed, _minutes_to_target(path)) for path in seeds_of_recipe(shipped, folders)]
+        reached = [m for _, m in seeds if not isinstance(m, str)]
+        groups.setdefault((key.obstacles, key.dynamics), []).append((key.robots, sum(reached) / len(reached)))
+        per_seed.append(f"{key.name}: mean over the {len(reached)} of {len(seeds)} seed(s) of the shipped recipe "
+                        "that reached it: " + ", ".join(f"seed {s} " + (f"{m:.1f} min" if not isinstance(m, str)
+                                                                       else f"left out ({m})") for s, m in seeds))
     for (obstacles, dynamics), points in sorted(groups.items()):
         points.sort()
         if len(points) < 3:
@@ -232,13 +240,14 @@ def claims(results: Results) -> list[Claim]:
         ok = all(r >= GROWTH for r in ratios)
         outcomes.append(ok)
         evidence.append(f"K{obstacles}_{dynamics}: minutes to a {pct(TARGET_SUCCESS)} validation success rate "
-                        + ", ".join(f"N={n} {t:.1f}" for n, t in points)
+                        "(mean over seeds) " + ", ".join(f"N={n} {t:.1f}" for n, t in points)
                         + "; ratios " + ", ".join(f"{r:.2f}" for r in ratios) + f" (need ≥ {GROWTH}) → "
                         + ("holds" if ok else "does not hold"))
     if not outcomes:
         evidence.append(f"needs converged MARL+RVO checkpoints (test success ≥ {pct(TARGET_SUCCESS)}) whose run "
                         "records (results/training/marl-rvo_<config>_s<seed>) reached it in validation, for at "
                         "least 3 robot counts with the same obstacles and dynamics")
+    evidence.extend(per_seed)
     out.append(Claim("training_time_growth", f"Training time grows almost exponentially with the number of robots "
                      f"(each extra robot multiplies the time to a {pct(TARGET_SUCCESS)} validation success rate by "
                      f"at least {GROWTH})", "Sec. V-A (Caveats), Fig. "
