@@ -1,13 +1,17 @@
 algorithm: maddpg
 train_safety: none
 eval_safety: none
-timesteps: 20000000
+timesteps: 100000000
 eval_every: 250000
 eval_episodes: 200
 eval_seed: 20000
 test_episodes: 500
 test_seed: 10000
 checkpoint_every: 250000
+select_top: 5
+select_episodes: 1000
+select_seed: 30000
+select_average: 0.85
 log_every: 20000
 world:
   robots: 3
@@ -28,6 +32,8 @@ algo:
   heads: 4
   actor_lr: 0.001
   critic_lr: 0.001
+  lr_final: 1.0
+  lr_decay_start: 0.0
   tau: 0.01
   grad_clip: 0.5
   actor_reg: 0.3
@@ -37,14 +43,14 @@ algo:
   shaping_precision: 1.0
   noise_start: 0.3
   noise_end: 0.15
-  exploration_fraction: 0.1
+  exploration_fraction: 0.02
   learning_starts: 25600
   train_every: 1
   updates_per_step: 1
   num_envs: 64
   save_replay: false
   torch_threads: 1
-  seed: 0
-  critic: team
+  seed: 1
+  critic: set
   n_step: 3
 method: marl
