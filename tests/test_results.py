@@ -252,13 +252,14 @@ def test_run_writes_missing_comparisons_through_the_compare_api(tree: Path, monk
             str(tree / "RESULTS.md"), "--run", "--configs", "N3_K3_holonomic,N3_K3_unicycle", "--episodes", "4",
             "--workers", "1", "--no-progress", "--date", "2000-01-01"]
     assert res.main(argv) == 0
-    # N3_K3_holonomic is stale (500 episodes, not 4), the unicycle file is missing; then N3_K3_holonomic's extra
-    # files (reference rows, safety variants) are missing too.
+    # N3_K3_holonomic is stale (500 episodes, not 4), the unicycle file is missing; then both configurations'
+    # extra files (reference rows, the fixed-labeling floor, safety variants) are missing too.
     from evaluate.results.reference import extra_runs
 
-    wanted = [r for r in extra_runs() if r.key.name == "N3_K3_holonomic"]
+    wanted = [r for r in extra_runs() if r.key.name in ("N3_K3_holonomic", "N3_K3_unicycle")]
+    assert any(r.key.dynamics == "unicycle" for r in wanted)
     assert calls == [(3, 3, "holonomic", 4, 10000, 1), (3, 3, "unicycle", 4, 10000, 1)] + \
-        [(3, 3, "holonomic", 4, 10000, 1)] * len(wanted)
+        [(r.key.robots, r.key.obstacles, r.key.dynamics, 4, 10000, 1) for r in wanted]
     assert extras[2:] == [(r.methods, r.safety) for r in wanted]
     written = json.loads((tree / "results" / "compare" / "N3_K3_unicycle.json").read_text())
     assert written["provenance"]["command"].startswith("python -m evaluate.compare --robots 3 --obstacles 3 "

@@ -42,8 +42,9 @@ section describes the machine that renders and the CPU behind every result file.
 ``ResultsError`` naming the file.
 
 Modules: ``loading`` (files, checks, staleness, the commands that produce them), ``claims`` (verdicts),
-``formatting`` and ``rendering`` (the document, one function per section), ``figures`` (the figure commands),
-``orchestration`` (``--run``, ``--figures``, the CLI).
+``formatting`` and ``rendering`` (the document, one function per section), ``reference`` (the reference, safety
+and deviation files and their sections), ``time_target`` (MARL+RVO's time to goal against the target and the
+fixed-labeling floor), ``figures`` (the figure commands), ``orchestration`` (``--run``, ``--figures``, the CLI).
 """
 
 from evaluate.results.claims import (COMPARABLE, GROWTH, PAPER_COLLISIONS, PAPER_OBSTACLES, PAPER_RUNS,

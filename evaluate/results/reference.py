@@ -7,6 +7,9 @@ Extra files (``RESULTS/compare/``, each a ``python -m evaluate.compare`` report,
   ``oracle-labeled`` beside RVO and GAP, and at N = 3 the paper-literal variants ``rvo-keep`` and ``gap-greedy``
   (``planners/variants.py``). These rows fill in the
   configuration's methods; the "Reference rows" section compares them on the episodes both methods solved.
+- ``reference_<key>.json`` of every other configuration the paper trains (``RUN_CONFIGS``): ``oracle-labeled``
+  alone (the configuration's own file has the oracle, RVO and GAP), the fixed-labeling floor that
+  ``evaluate/results/time_target.py`` sets beside MARL+RVO's time to goal.
 - ``safety_{mode}_N{N}_K3_holonomic.json``: RVO, MARL+RVO and the older assignment-shaped MARL+RVO under
   ``--safety vo`` (the paper's layer alone: the min projection without the braking fallback) and under
   ``--safety min`` (with the fallback; the learned methods' own mode). They give Table I's "MARL+RVO, the
@@ -27,12 +30,13 @@ from pathlib import Path
 
 from evaluate.results.claims import MIN_SUCCESSES, PAPER_COLLISIONS, PAPER_OBSTACLES
 from evaluate.results.formatting import fmt, name, ordered, pct, table
-from evaluate.results.loading import (ConfigResults, Measurement, Results, checkpoint_hashes, checkpoints_stale_reason,
-                                      compare_command, ordered_configs)
+from evaluate.results.loading import (RUN_CONFIGS, ConfigResults, Measurement, Results, checkpoint_hashes,
+                                      checkpoints_stale_reason, compare_command, ordered_configs)
 from toolkit.methods import METHODS, ConfigKey
 
 REFERENCE_METHODS = tuple(m.name for m in METHODS.values() if m.role == "reference")  # the table's reference rows
 VARIANTS = tuple(m for m in REFERENCE_METHODS if METHODS[m].compare == "request")  # variants of a baseline
+FLOOR_METHODS = ("oracle-labeled",)  # the fixed-labeling floor's reference file where no fuller one exists
 VO_ONLY = "vo"  # the paper's layer alone (evaluate.compare --safety vo)
 VO_ONLY_LABEL = "MARL+RVO, the paper's VO layer only"
 SAFETY_METHODS = tuple(m.name for m in METHODS.values() if m.safety_runs)  # the --safety vo / min runs
@@ -105,6 +109,8 @@ def extra_runs() -> tuple[ExtraRun, ...]:
     runs = [ExtraRun("reference", ConfigKey(3, PAPER_OBSTACLES, "holonomic"), ("oracle", "rvo", "gap", *VARIANTS))]
     runs += [ExtraRun("reference", ConfigKey(n, PAPER_OBSTACLES, "holonomic"), ("oracle", "oracle-labeled", "rvo", "gap"))
              for n in (4, 5)]
+    covered = {r.key for r in runs}
+    runs += [ExtraRun("reference", key, FLOOR_METHODS) for key in RUN_CONFIGS if key not in covered]
     for n in (3, 4, 5):
         key = ConfigKey(n, PAPER_OBSTACLES, "holonomic")
         if VO_ONLY in SAFETY_MODES:

@@ -20,6 +20,7 @@ from evaluate.results.loading import (EPISODES, LEARNED, MADDPG_BENCH, RUN_CONFI
                                       recorded_machine, report_command, show, stale_reason)
 from evaluate.results.reference import (brakes_cells, section_reference, section_safety, success_cell, time_cell,
                                         vo_only_rows)
+from evaluate.results.time_target import section_time_target
 from toolkit.checkpoint import machine_info
 from toolkit.methods import METHODS, ConfigKey, default_compare_methods
 from toolkit.rewards import ASSIGNMENT_FREE
@@ -429,6 +430,7 @@ def render(results: Results, figures_dir: Path, out: Path, notes: Path | None, g
               "do not edit by hand.", "", f"Generated on {generated_on}."],
              section_machine(results), section_commands(results, render_command), section_paper_table(results),
              section_claims(claim_list), section_main_tables(results), section_reference(results, episodes),
+             section_time_target(results, episodes),
              section_safety(results, episodes), section_missing(results, episodes),
              section_setup(results), section_training(results, out_dir), section_bench(results),
              section_figures(figures_dir, out_dir, results.results_dir), section_differences(results, claim_list, notes)]
