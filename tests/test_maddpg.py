@@ -403,8 +403,7 @@ def test_retired_options_load_at_their_only_value_and_are_refused_otherwise() ->
         MADDPGConfig.from_dict({**old, "goal_order": "nearest"})
     with pytest.raises(ValueError, match="goal_teammate"):
         MADDPGConfig.from_dict({**old, "goal_teammate": True})
-    with pytest.raises(ValueError, match="action_gain"):
-        MADDPGConfig.from_dict({**old, "action_gain": 1.25})
+    assert MADDPGConfig.from_dict({**old, "action_gain": 1.25}).action_gain == 1.25  # restored in session 37
     assert MADDPGConfig.from_dict({**old, "turn_command": True}).turn_command  # restored in session 25
     with pytest.raises(ValueError, match="alignment_weight"):
         MADDPGConfig.from_dict({**old, "alignment_weight": 0.5})
@@ -656,6 +655,45 @@ def test_a_body_frame_checkpoint_acts_in_the_body_frame_and_differs_from_the_wor
     assert np.abs(body_actions - world_actions).max() > 1e-4
     with pytest.raises(ValueError, match="frame: unknown 'robot'"):
         MADDPGConfig(frame="robot")
+
+
+def test_the_action_gain_scales_and_clamps_the_actions_and_reaches_the_loaded_policy(tmp_path) -> None:
+    """``action_gain`` g: actions ``clamp(g tanh(pre), -1, 1)`` with ``pre`` and the state-dict keys unchanged, in the
+    trained actor and in the policy loaded from its checkpoint."""
+    from toolkit import train
+    from toolkit.checkpoint import load_checkpoint
+    from toolkit.maddpg import build_actor
+
+    torch.manual_seed(0)
+    gained = build_actor(N, OBS, ACT, MADDPGConfig(hidden=32, share_parameters=True, action_gain=1.25))
+    plain = build_actor(N, OBS, ACT, MADDPGConfig(hidden=32, share_parameters=True))
+    plain.load_state_dict(gained.state_dict())  # strict: the same keys
+    obs = 30 * torch.randn(64, N, OBS, generator=torch.Generator().manual_seed(1))
+    with torch.no_grad():
+        (actions, pre), (tanh, plain_pre) = gained(obs), plain(obs)
+    torch.testing.assert_close(pre, plain_pre)
+    torch.testing.assert_close(actions, (1.25 * tanh).clamp(-1.0, 1.0))
+    assert (actions.abs() == 1.0).any() and ((tanh.abs() > 0.8) & (tanh.abs() < 0.99)).any()  # the clamp is hit
+    assert ((actions.abs() < 1.0) & (actions.abs() > tanh.abs() + 1e-3)).any()  # and below it, commands grow
+
+    out = tmp_path / "gain"
+    assert train.main(["marl-rvo", "--out", str(out), *TINY_CLI, "--set", "action_gain=1.25"]) == 0
+    checkpoint = load_checkpoint(out / "latest")
+    config = MADDPGConfig.from_dict(checkpoint.meta["algo"])
+    assert config.action_gain == 1.25
+    world = World(WorldConfig(robots=3, obstacles=3), num_envs=4, seed=1)
+    world.reset(seed=1)
+    policy = make_policy("marl-rvo", checkpoint=out / "latest")
+    policy.reset(world, np.arange(4))
+    ungained = build_actor(3, world.obs_dim, world.action_dim, dataclasses.replace(config, action_gain=1.0))
+    ungained.load_state_dict({name[len("actors."):]: t for name, t in checkpoint.model.items()
+                              if name.startswith("actors.")})
+    with torch.no_grad():
+        expected = (1.25 * ungained(torch.as_tensor(world.observations()))[0]).clamp(-1.0, 1.0).numpy()
+    np.testing.assert_allclose(policy.act(world), expected, atol=1e-6)
+    for bad in (0.9, float("nan")):
+        with pytest.raises(ValueError, match="action_gain"):
+            MADDPGConfig(action_gain=bad)
 
 
 # --- n-step targets ------------------------------------------------------------------------------------

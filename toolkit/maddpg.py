@@ -58,18 +58,23 @@ Design choices (documented here once):
   linearly to ``lr_final`` times their value at the last timestep, so late checkpoints differ less from one
   another (the schedule counts transitions, like exploration; set ``--timesteps`` to the run's length).
 - As in openai/maddpg, the actor loss adds ``actor_reg * mean(pre_tanh^2)`` so the tanh does not saturate.
+- ``action_gain`` g >= 1: the actor's actions are ``clamp(g tanh(pre), -1, 1)`` (1 = the plain tanh), so a full
+  command (a holonomic robot's speed cap along an axis) is reached at ``tanh = 1/g`` rather than at saturation,
+  which the penalty above taxes. It is part of the actor (``build_actor``), so training, targets and the loaded
+  policy all act through it.
 - Update ratio: every ``train_every`` batched world steps, ``updates_per_step`` gradient rounds; one round
   samples one minibatch, updates the critic(s), then the actor(s), then soft-updates every target network.
 - ``turn_command``: the actor's torque output is read as a turn-rate command that a fixed one-step inner loop
   turns into torque (``toolkit/turn_command.py``); the unicycle recipe uses it since session 25 (docs/TUNING.md).
 - Options that were tried and rejected (TD3 target smoothing and policy delay, per-robot goal ordering,
-  centimetre goal features, an effort penalty, per-robot shaping, a reward scale, an action gain, a turn-alignment
-  term) are recorded in ``docs/TUNING.md``; old checkpoints that name them at their defaults still load
-  (``MADDPGConfig.from_dict``).
+  centimetre goal features, an effort penalty, per-robot shaping, a reward scale, a turn-alignment term) are
+  recorded in ``docs/TUNING.md``; old checkpoints that name them at their defaults still load
+  (``MADDPGConfig.from_dict``). The action gain, retired in session 9, is back since session 37.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Callable, ClassVar, Mapping
 
@@ -93,7 +98,7 @@ CRITICS: tuple[str, ...] = ("per-robot", "team", "set")
 RETIRED_OPTIONS: dict[str, Any] = {"target_noise": 0.0, "target_noise_clip": 0.5, "policy_delay": 1,
                                    "goal_order": "global", "goal_teammate": False, "goal_fine_scale": 0.0,
                                    "effort_weight": 0.0, "shaping_per_robot": False, "reward_scale": 1.0,
-                                   "action_gain": 1.0, "alignment_weight": 0.0, "turn_rate_range": 1.0}
+                                   "alignment_weight": 0.0, "turn_rate_range": 1.0}
 RENAMED_OPTIONS: dict[str, str] = {"shaping_potential": "reward_signal"}
 
 
@@ -120,6 +125,7 @@ class MADDPGConfig(DictConfig):
     tau: float = 0.01  # soft target update, *ref*
     grad_clip: float = 0.5  # max gradient norm per network, *ref*
     actor_reg: float = 1e-3  # weight of mean(pre_tanh^2) in the actor loss, *ref*
+    action_gain: float = 1.0  # actions clamp(gain * tanh(pre), -1, 1); 1 = the plain tanh (*paper*, *ref*)
     reward_signal: str = "nearest"  # terms of toolkit/rewards.py: "nearest" (assignment-free), "assignment"
     shaping_weight: float = 0.0  # potential-based shaping on reward_signal's potential; 0 = off
     dense_weight: float = 0.0  # NOT potential-based: + dense_weight * reward_signal's terms of s' per step
@@ -172,6 +178,9 @@ class MADDPGConfig(DictConfig):
                      "shaping_precision", "heading_range"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
+        if not (math.isfinite(self.action_gain) and self.action_gain >= 1.0):
+            raise ValueError(f"action_gain: must be a finite number >= 1 (below 1 a full command is out of reach), "
+                             f"got {self.action_gain!r}")
         if self.frame not in FRAMES:
             raise ValueError(f"frame: unknown {self.frame!r}; valid: {list(FRAMES)}")
         if self.network not in NETWORKS:
@@ -305,8 +314,19 @@ class TeamCritic(nn.Module):
 def build_actor(robots: int, obs_dim: int, action_dim: int, config: MADDPGConfig) -> nn.Module:
     """The configured actor: ``forward(obs (b, N, obs_dim)) -> (actions, pre_tanh)``, both ``(b, N, A)``."""
     if config.network == "set":
-        return read_in_frame(SetActor(action_dim, config.hidden, config.heads), config.frame)
-    return read_in_frame(Actors(robots, obs_dim, action_dim, config.hidden, config.share_parameters), config.frame)
+        actor: nn.Module = SetActor(action_dim, config.hidden, config.heads)
+    else:
+        actor = Actors(robots, obs_dim, action_dim, config.hidden, config.share_parameters)
+    return with_action_gain(read_in_frame(actor, config.frame), config.action_gain)
+
+
+def with_action_gain(actor: nn.Module, gain: float) -> nn.Module:
+    """``actor`` whose actions are ``clamp(gain * tanh(pre), -1, 1)`` (a forward hook: parameters and state-dict
+    keys unchanged); ``gain == 1`` leaves it as it is."""
+    if gain != 1.0:
+        actor.register_forward_hook(
+            lambda _module, _args, output: ((gain * output[0]).clamp(-1.0, 1.0), output[1]))
+    return actor
 
 
 def build_critic(robots: int, obs_dim: int, action_dim: int, config: MADDPGConfig) -> nn.Module:
