@@ -62,7 +62,7 @@ LEARNED_PINNED = {
     ("marl-assigned", 3, 4, "holonomic"): (256, 0, 30000),
     ("marl-assigned", 4, 3, "holonomic"): (340, 0, 30000),
     ("marl-assigned", 5, 3, "holonomic"): (449, 0, 30000),
-    ("marl-rvo", 3, 2, "holonomic"): (0, 99, 3406),
+    ("marl-rvo", 3, 2, "holonomic"): (0, 100, 3012),
     ("marl-rvo", 3, 2, "unicycle"): (0, 94, 8569),
     ("marl-rvo", 3, 3, "holonomic"): (0, 100, 2990),
     ("marl-rvo", 3, 3, "unicycle"): (0, 97, 8405),
