@@ -20,7 +20,8 @@ from typing import Iterable
 from evaluate.figures.runs import EXPERIMENT_RECORDS, load_run, seeds_of_recipe
 from evaluate.figures.training_time import convergence
 from evaluate.results.formatting import name, ordered, pct
-from evaluate.results.loading import ConfigResults, Measurement, Results, ordered_configs
+from evaluate.results.loading import (ConfigResults, Measurement, Results, mean_time_over, ordered_configs,
+                                      solved_by_all)
 from toolkit.methods import ConfigKey, paper_methods
 
 TARGET_SUCCESS = 0.90
@@ -86,11 +87,8 @@ def _comparisons_verdict(supports: list[bool], conclusive: list[bool]) -> bool |
 def _basis(a: Measurement, b: Measurement) -> int:
     """Successful episodes a comparison of ``a`` and ``b`` rests on: those both solved (same episodes listed),
     else the smaller of the two success counts."""
-    pa, pb = a.per_episode, b.per_episode
-    if pa is None or pb is None or (a.episodes, a.seed) != (b.episodes, b.seed):
-        return min(a.successes, b.successes)
-    both = sum(1 for x, y in zip(pa["success"], pb["success"]) if x and y)
-    return both or min(a.successes, b.successes)
+    both = solved_by_all([a, b])
+    return len(both) if both else min(a.successes, b.successes)
 
 
 def _versus(a: Measurement, b: Measurement) -> tuple[float, float, str]:
@@ -101,14 +99,12 @@ def _versus(a: Measurement, b: Measurement) -> tuple[float, float, str]:
     own successful episodes (the paper's metric).
     """
     described = f"{name(b.method)} {b.ttg:.2f} s ({b.successes}/{b.record['episodes']} successful"
-    pa, pb = a.per_episode, b.per_episode
-    if pa is None or pb is None or (a.episodes, a.seed) != (b.episodes, b.seed):
+    both = solved_by_all([a, b])
+    if both is None:
         return a.ttg, b.ttg, described + ")"
-    both = [i for i, (x, y) in enumerate(zip(pa["success"], pb["success"])) if x and y]
     if not both:
         return a.ttg, b.ttg, described + "; no episode solved by both: own means compared)"
-    ta = sum(pa["time_to_goal_s"][i] for i in both) / len(both)
-    tb = sum(pb["time_to_goal_s"][i] for i in both) / len(both)
+    ta, tb = mean_time_over(a, both), mean_time_over(b, both)
     return ta, tb, described + f"; on the {len(both)} episodes both solved: {ta:.2f} s vs {tb:.2f} s)"
 
 

@@ -88,6 +88,22 @@ class Measurement:
         return None
 
 
+def solved_by_all(measurements: Iterable[Measurement]) -> list[int] | None:
+    """Indices of the episodes every one of ``measurements`` solved; None unless all list per-episode outcomes
+    of the same episodes (count and seed)."""
+    measurements = list(measurements)
+    per = [m.per_episode for m in measurements]
+    if any(p is None for p in per) or len({(m.episodes, m.seed) for m in measurements}) != 1:
+        return None
+    return [i for i in range(measurements[0].episodes) if all(p["success"][i] for p in per)]
+
+
+def mean_time_over(m: Measurement, episodes: list[int]) -> float:
+    """``m``'s mean time to goal (s) over ``episodes`` (non-empty, all solved by ``m``)."""
+    times = m.per_episode["time_to_goal_s"]
+    return sum(times[i] for i in episodes) / len(episodes)
+
+
 @dataclass
 class ConfigResults:
     key: ConfigKey

@@ -31,12 +31,14 @@ from pathlib import Path
 from evaluate.results.claims import MIN_SUCCESSES, PAPER_COLLISIONS, PAPER_OBSTACLES
 from evaluate.results.formatting import fmt, name, ordered, pct, table
 from evaluate.results.loading import (RUN_CONFIGS, ConfigResults, Measurement, Results, checkpoint_hashes,
-                                      checkpoints_stale_reason, compare_command, ordered_configs)
+                                      checkpoints_stale_reason, compare_command, mean_time_over, ordered_configs,
+                                      solved_by_all)
 from toolkit.methods import METHODS, ConfigKey
 
 REFERENCE_METHODS = tuple(m.name for m in METHODS.values() if m.role == "reference")  # the table's reference rows
 VARIANTS = tuple(m for m in REFERENCE_METHODS if METHODS[m].compare == "request")  # variants of a baseline
-FLOOR_METHODS = ("oracle-labeled",)  # the fixed-labeling floor's reference file where no fuller one exists
+FLOOR = "oracle-labeled"  # the fixed-labeling floor (evaluate/results/time_target.py)
+FLOOR_METHODS = (FLOOR,)  # its reference file where no fuller one exists
 VO_ONLY = "vo"  # the paper's layer alone (evaluate.compare --safety vo)
 VO_ONLY_LABEL = "MARL+RVO, the paper's VO layer only"
 SAFETY_METHODS = tuple(m.name for m in METHODS.values() if m.safety_runs)  # the --safety vo / min runs
@@ -145,14 +147,10 @@ def extra_stale_reason(run: ExtraRun, results: Results, episodes: int) -> str | 
 
 def _both(a: Measurement, b: Measurement) -> tuple[int, float | None, float | None]:
     """Episodes both solved and the two mean times over them (s), when both list the same episodes."""
-    pa, pb = a.per_episode, b.per_episode
-    if pa is None or pb is None or (a.episodes, a.seed) != (b.episodes, b.seed):
-        return 0, None, None
-    both = [i for i, (x, y) in enumerate(zip(pa["success"], pb["success"])) if x and y]
+    both = solved_by_all([a, b])
     if not both:
         return 0, None, None
-    return (len(both), sum(pa["time_to_goal_s"][i] for i in both) / len(both),
-            sum(pb["time_to_goal_s"][i] for i in both) / len(both))
+    return len(both), mean_time_over(a, both), mean_time_over(b, both)
 
 
 def success_cell(m: Measurement) -> str:

@@ -16,24 +16,20 @@ from __future__ import annotations
 
 from evaluate.results.claims import COMPARABLE
 from evaluate.results.formatting import fmt, name, table
-from evaluate.results.loading import RUN_CONFIGS, Measurement, Results, show
-from evaluate.results.reference import extra_runs, extra_stale_reason
+from evaluate.results.loading import RUN_CONFIGS, Measurement, Results, mean_time_over, show, solved_by_all
+from evaluate.results.reference import FLOOR, extra_runs, extra_stale_reason
 
 TARGET = 1.0 + COMPARABLE  # MARL+RVO's time to goal over RVO's (the issue's and the claim's "comparable")
-LEARNED, PEER, FLOOR = "marl-rvo", "rvo", "oracle-labeled"
+LEARNED, PEER = "marl-rvo", "rvo"
 
 
 def paired_ratio(measurements: list[Measurement]) -> tuple[float, int] | None:
     """The first method's mean time to goal over the second's, on the episodes every one of ``measurements``
     solved, and their count; None without per-episode outcomes of the same episodes, or with none solved by all."""
-    per = [m.per_episode for m in measurements]
-    if any(p is None for p in per) or len({(m.episodes, m.seed) for m in measurements}) != 1:
-        return None
-    solved = [i for i in range(measurements[0].episodes) if all(p["success"][i] for p in per)]
+    solved = solved_by_all(measurements)
     if not solved:
         return None
-    first, second = (sum(p["time_to_goal_s"][i] for i in solved) for p in per[:2])
-    return first / second, len(solved)
+    return mean_time_over(measurements[0], solved) / mean_time_over(measurements[1], solved), len(solved)
 
 
 def _ratio_cell(ratio: tuple[float, int] | None) -> str:
