@@ -19,9 +19,9 @@ TINY = ["--num-envs", "8", "--eval-every", "160", "--eval-episodes", "4", "--no-
         "--set", "hidden=16", "--set", "batch_size=32", "--set", "learning_starts=64"]
 
 
-def _edit(run: Path, stream_success: float | None, test_success: float) -> None:
-    """Rewrite ``run``'s recorded stream success of its chosen checkpoint (None: drop the re-selection record)
-    and its held-out success."""
+def _edit(run: Path, stream_success: float | None, test_success: float, stream_time: float | None = None) -> None:
+    """Rewrite ``run``'s recorded stream success (and time, s, if given) of its chosen checkpoint (None: drop the
+    re-selection record) and its held-out success."""
     path = run / "results.json"
     results = json.loads(path.read_text())
     if stream_success is None:
@@ -30,6 +30,8 @@ def _edit(run: Path, stream_success: float | None, test_success: float) -> None:
         chosen = results["selection"]["chosen"]
         row = next(r for r in results["selection"]["candidates"] if r["checkpoint"] == chosen)
         row["selection_success"] = stream_success
+        if stream_time is not None:
+            row["selection_time_to_goal"] = stream_time
     results["test_best"]["success_rate"] = test_success
     path.write_text(json.dumps(results))
 
@@ -41,9 +43,10 @@ def tiny_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
-def _copy(run: Path, where: Path, stream_success: float | None, test_success: float) -> Path:
+def _copy(run: Path, where: Path, stream_success: float | None, test_success: float,
+          stream_time: float | None = None) -> Path:
     shutil.copytree(run, where)
-    _edit(where, stream_success, test_success)
+    _edit(where, stream_success, test_success, stream_time)
     return where
 
 
@@ -64,6 +67,28 @@ def test_the_stream_decides_between_two_runs_not_the_held_out_test(tiny_run: Pat
     ship(better, dest, say=said.append)
     assert json.loads((dest / "results.json").read_text())["test_best"]["success_rate"] == 0.60
     assert len(said) == 1 and "replaced" in said[0]
+
+
+@pytest.mark.slow
+def test_a_success_floor_ranks_runs_above_it_by_time(tiny_run: Path, tmp_path: Path) -> None:
+    dest = tmp_path / "shipped"
+    ship(_copy(tiny_run, tmp_path / "a", stream_success=0.998, test_success=0.9, stream_time=3.01), dest,
+         say=lambda _: None)
+    faster = _copy(tiny_run, tmp_path / "b", stream_success=0.997, test_success=0.9, stream_time=2.94)
+    with pytest.raises(ShipError, match="re-selection stream"):  # success first by default
+        ship(faster, dest, say=lambda _: None)
+    below = _copy(tiny_run, tmp_path / "c", stream_success=0.985, test_success=1.0, stream_time=2.50)
+    with pytest.raises(ShipError, match=r"at least 99\.0% success, then faster"):  # under the floor: refused
+        ship(below, dest, say=lambda _: None, min_success=0.99)
+    ship(faster, dest, say=lambda _: None, min_success=0.99)  # above the floor and faster: ships
+    assert json.loads((dest / "results.json").read_text())["selection"] == json.loads(
+        (faster / "results.json").read_text())["selection"]
+    slower = _copy(tiny_run, tmp_path / "d", stream_success=1.0, test_success=1.0, stream_time=2.95)
+    with pytest.raises(ShipError, match="2.95 s"):  # more success, but slower, above the floor: refused
+        ship(slower, dest, say=lambda _: None, min_success=0.99)
+    for bad in (1.5, -0.1, float("nan")):
+        with pytest.raises(ShipError, match="min_success"):
+            ship(slower, dest, say=lambda _: None, min_success=bad)
 
 
 @pytest.mark.slow

@@ -9,7 +9,9 @@ and a ``TRAINING.md`` written from those files: command, seed, wall time, transi
 Shipping over an existing checkpoint compares the two runs on the stream that chose their checkpoints, not on
 the held-out test: where both ``results.json`` carry a final re-selection (``"selection"``,
 ``toolkit/selection.py``) on the same episodes (``select_seed + i``, ``select_episodes``), the chosen
-checkpoints' success there wins, then the shorter mean time to goal there. Older records without one fall back
+checkpoints' success there wins, then the shorter mean time to goal there; with ``--min-success F`` a run
+whose stream success is at least F wins on the shorter stream time over any run (success then breaks ties), and
+one below F loses to one at or above it: the rule our tuning writes down ("at least 99.0%, and faster"). Older records without one fall back
 to the held-out tests (``test_best``, the same ``test_episodes`` episodes of ``test_seed + i`` for both): a
 higher success rate, then fewer collisions, then a shorter mean time to goal. A worse run is refused unless
 ``--force``; whatever is replaced is named on the terminal.
@@ -166,9 +168,15 @@ def _chosen_candidate(selection: dict[str, Any]) -> dict[str, Any]:
     return chosen
 
 
-def stream_score(stream: dict[str, Any]) -> tuple[float, float]:
-    """Order of re-selection results: higher success rate, then shorter time to goal (a missing one last)."""
-    return float(stream["success_rate"]), -_seconds(stream.get("mean_time_to_goal"))
+def stream_score(stream: dict[str, Any], min_success: float | None = None) -> tuple[float, ...]:
+    """Order of re-selection results: higher success rate, then shorter time to goal (a missing one last).
+
+    With ``min_success`` (a rate in [0, 1]): reaching it first, then the shorter time, then the success rate.
+    """
+    success, time = float(stream["success_rate"]), -_seconds(stream.get("mean_time_to_goal"))
+    if min_success is None:
+        return success, time
+    return float(success >= min_success), time, success
 
 
 def describe_stream(stream: dict[str, Any]) -> str:
@@ -183,9 +191,9 @@ def describe_test(test: dict[str, Any]) -> str:
 
 
 def _replacement(run: Path, config: dict[str, Any], results: dict[str, Any], test: dict[str, Any], dest: Path,
-                 force: bool) -> str | None:
+                 force: bool, min_success: float | None) -> str | None:
     """What shipping ``run`` (its ``results.json`` and held-out ``test`` from it) to ``dest`` replaces (None:
-    nothing); ``ShipError`` if it is worse and not ``force``."""
+    nothing); ``ShipError`` if it is worse (``stream_score`` with ``min_success``) and not ``force``."""
     if not (dest / "meta.json").is_file():
         return None
     old_path = dest / "results.json"
@@ -208,8 +216,9 @@ def _replacement(run: Path, config: dict[str, Any], results: dict[str, Any], tes
     old_stream, new_stream = stream_result(old_results), stream_result(results)
     if old_stream and new_stream and (old_stream["seed"], old_stream["episodes"]) == (new_stream["seed"],
                                                                                       new_stream["episodes"]):
-        if stream_score(new_stream) < stream_score(old_stream):
-            raise ShipError(f"{run} is worse than the checkpoint shipped in {dest}: shipped "
+        if stream_score(new_stream, min_success) < stream_score(old_stream, min_success):
+            rule = "" if min_success is None else f" (at least {100 * min_success:.1f}% success, then faster)"
+            raise ShipError(f"{run} is worse{rule} than the checkpoint shipped in {dest}: shipped "
                             f"{describe_stream(old_stream)}; this run {describe_stream(new_stream)}; use --force "
                             "to replace it anyway")
         return replaced
@@ -223,12 +232,16 @@ def _replacement(run: Path, config: dict[str, Any], results: dict[str, Any], tes
     return replaced
 
 
-def ship(run: Path, dest: Path | None = None, force: bool = False, say: Callable[[str], None] = print) -> Path:
+def ship(run: Path, dest: Path | None = None, force: bool = False, say: Callable[[str], None] = print,
+         min_success: float | None = None) -> Path:
     """Copy ``run``'s best checkpoint and records to ``dest`` (default: where ``evaluate.compare`` looks).
 
     Refuses (``ShipError``) to replace a better checkpoint (module docstring: the re-selection stream where both
-    runs have one, else the held-out test) unless ``force``; ``say`` is told what was replaced.
+    runs have one, ranked by ``stream_score`` with ``min_success``, else the held-out test) unless ``force``;
+    ``say`` is told what was replaced.
     """
+    if min_success is not None and not 0.0 <= min_success <= 1.0:
+        raise ShipError(f"min_success must be a success rate in [0, 1], got {min_success}")
     config = yaml.safe_load(_read(run / "config.yaml"))
     results = json.loads(_read(run / "results.json"))
     meta = json.loads(_read(run / "best" / "meta.json"))
@@ -240,7 +253,7 @@ def ship(run: Path, dest: Path | None = None, force: bool = False, say: Callable
     test = held_out_test(results, run / "results.json")
     world = config["world"]
     dest = dest or default_checkpoint(config["method"], world["robots"], world["obstacles"], world["dynamics"])
-    replaced = _replacement(run, config, results, test, dest, force)
+    replaced = _replacement(run, config, results, test, dest, force, min_success)
     dest.mkdir(parents=True, exist_ok=True)
     for name in SHIPPED_FILES:
         shutil.copyfile(run / "best" / name, dest / name)
@@ -262,8 +275,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--dest", type=Path, help=(
         "Target folder. Default: checkpoints/<method>/N<N>_K<K>_<dynamics>."))
     parser.add_argument("--force", action="store_true", help=(
-        "Replace a shipped checkpoint even when this run's held-out test is worse (a lower success rate, then "
-        "more collisions, then a longer mean time to goal). Default: a worse run is refused."))
+        "Replace a shipped checkpoint even when this run is worse (on the re-selection stream where both runs "
+        "have one, else on the held-out test). Default: a worse run is refused."))
+    parser.add_argument("--min-success", type=float, metavar="RATE", help=(
+        "Rank on the re-selection stream by reaching this success rate (in [0, 1]) first, then by the shorter "
+        "mean time to goal, then by success. Default: none, success first, then time."))
     return parser
 
 
@@ -271,7 +287,7 @@ def main(argv: list[str] | None = None) -> None:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        dest = ship(args.run, args.dest, args.force)
+        dest = ship(args.run, args.dest, args.force, min_success=args.min_success)
     except ShipError as error:
         raise SystemExit(f"toolkit.ship: {error}") from None
     print(f"shipped {args.run} -> {dest}")
