@@ -279,7 +279,8 @@ def test_learned_policies_are_registered_and_name_the_missing_checkpoint() -> No
         assert policy.safety == safety
     world = World(WorldConfig(robots=7, obstacles=1), num_envs=1)
     world.reset(seed=0)
-    with pytest.raises(FileNotFoundError, match=r"(?s)checkpoints/marl-rvo/N7_K1_holonomic.*python -m toolkit.train marl-rvo"):
+    # the path is the repository-relative one, so a comparison file records the same reason on every clone
+    with pytest.raises(FileNotFoundError, match=r"(?s)at checkpoints/marl-rvo/N7_K1_holonomic for.*python -m toolkit.train marl-rvo"):
         make_policy("marl-rvo").reset(world, np.zeros(1, dtype=np.int64))
 
 

@@ -68,7 +68,7 @@ LEARNED_PINNED = {
     ("marl-rvo", 3, 3, "unicycle"): (0, 97, 8405),
     ("marl-rvo", 3, 4, "holonomic"): (0, 100, 3118),
     ("marl-rvo", 3, 4, "unicycle"): (0, 97, 8897),
-    ("marl-rvo", 4, 3, "holonomic"): (0, 100, 3263),
+    ("marl-rvo", 4, 3, "holonomic"): (0, 100, 3208),
     ("marl-rvo", 5, 3, "holonomic"): (0, 98, 4098),
     ("marl-rvo-assigned", 3, 2, "holonomic"): (0, 62, 13688),
     ("marl-rvo-assigned", 3, 3, "holonomic"): (0, 93, 5343),

@@ -24,13 +24,22 @@ import torch
 
 from toolkit.algorithms import algorithm as algorithm_of
 from toolkit.checkpoint import Checkpoint, CheckpointError, load_checkpoint, load_state_dict_checked, prefixed
-from toolkit.methods import CHECKPOINT_ROOT, METHODS, ConfigKey
+from toolkit.methods import CHECKPOINT_ROOT, METHODS, ROOT, ConfigKey
 from toolkit.policy import Policy, register_policy
 
 
 def default_checkpoint(method: str, robots: int, obstacles: int, dynamics: str) -> Path:
     """``checkpoints/<method>/N<robots>_K<obstacles>_<dynamics>/`` under the repository root."""
     return CHECKPOINT_ROOT / method / ConfigKey(robots, obstacles, dynamics).name
+
+
+def shown_path(path: Path) -> str:
+    """``path`` relative to the repository root where it lies inside it (so records read the same on every
+    clone), else as given."""
+    try:
+        return str(path.resolve().relative_to(ROOT))
+    except ValueError:
+        return str(path)
 
 
 def train_command(method: str, robots: int, obstacles: int, dynamics: str) -> str:
@@ -96,7 +105,7 @@ class LearnedPolicy(Policy):
         if self.checkpoint is None or (self.checkpoint_path is None and structure != self._structure):
             path = self.checkpoint_path or default_checkpoint(self.name, *structure)
             if self.checkpoint_path is None and not path.exists():
-                raise FileNotFoundError(f"{self.name}: no checkpoint at {path} for robots={c.robots}, "
+                raise FileNotFoundError(f"{self.name}: no checkpoint at {shown_path(path)} for robots={c.robots}, "
                                         f"obstacles={c.obstacles}, dynamics={c.dynamics!r}; train one with:\n  "
                                         + train_command(self.name, *structure))
             self.load(path, world)

@@ -54,3 +54,4 @@ algo:
   seed: 1
   critic: set
   n_step: 3
+  action_gain: 1.25
