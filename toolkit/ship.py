@@ -9,10 +9,10 @@ and a ``TRAINING.md`` written from those files: command, seed, wall time, transi
 Shipping over an existing checkpoint compares the two runs on the stream that chose their checkpoints, not on
 the held-out test: where both ``results.json`` carry a final re-selection (``"selection"``,
 ``toolkit/selection.py``) on the same episodes (``select_seed + i``, ``select_episodes``), the chosen
-checkpoints' success there wins, then the shorter mean time to goal there; with ``--min-success F`` a run
-whose stream success is at least F wins on the shorter stream time over any run (success then breaks ties), and
-one below F loses to one at or above it: the rule our tuning writes down ("at least 99.0%, and faster"). Older records without one fall back
-to the held-out tests (``test_best``, the same ``test_episodes`` episodes of ``test_seed + i`` for both): a
+checkpoints' success there wins, then the shorter mean time to goal there; with ``--min-success F`` a run at
+or above F success wins over one below it, and between two such runs the shorter stream time wins (success
+breaks ties): the rule our tuning writes down ("at least 99.0%, and faster"). Older records without one fall
+back to the held-out tests (``test_best``, the same ``test_episodes`` episodes of ``test_seed + i`` for both): a
 higher success rate, then fewer collisions, then a shorter mean time to goal. A worse run is refused unless
 ``--force``; whatever is replaced is named on the terminal.
 """
