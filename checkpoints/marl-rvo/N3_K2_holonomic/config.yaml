@@ -51,7 +51,7 @@ algo:
   num_envs: 64
   save_replay: false
   torch_threads: 1
-  seed: 1
+  seed: 0
   critic: set
   n_step: 3
   action_gain: 1.25

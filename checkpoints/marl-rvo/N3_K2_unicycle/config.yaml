@@ -56,3 +56,4 @@ algo:
   n_step: 3
   heading_range: 0.1
   turn_command: true
+  action_gain: 1.25
